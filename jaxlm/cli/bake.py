@@ -29,6 +29,11 @@ def register(subparsers) -> None:
                       help="texel density in texels per world unit instead of a fixed resolution")
     parser.add_argument("--samples", type=int, metavar="S",
                         help="samples per texel for the sampled effects: rect lights, sky, indirect")
+    parser.add_argument("--noise-target", type=float, metavar="E",
+                        help="adaptive sampling: stop sampling a texel once the relative standard "
+                             "error of its light falls to E (e.g. 0.01), or at --samples; prints "
+                             "the samples spent (default: the scene's bake.noise_target, else "
+                             "fixed --samples per texel)")
     parser.add_argument("--bounces", type=int, metavar="B",
                         help="indirect bounces (0 = direct light only)")
     parser.add_argument("--seed", type=int, metavar="SEED",
@@ -51,7 +56,7 @@ def run(args: argparse.Namespace) -> int:
     scene = load_scene(args.scene)
     scene = with_settings(scene, resolution=args.resolution, texels_per_unit=args.texels_per_unit,
                           samples=args.samples, bounces=args.bounces, seed=args.seed,
-                          denoise=args.denoise)
+                          denoise=args.denoise, noise_target=args.noise_target)
     result = bake_scene(scene, progress=not args.quiet, threads=args.threads,
                         log=None if args.quiet else print)
     write_baked(args.output, result, exr_dir=args.exr)

@@ -125,7 +125,8 @@ def test_help_documents_every_option(capsys):
     assert e.value.code == 0
     text = capsys.readouterr().out
     for option in ("--output", "--exr", "--resolution", "--texels-per-unit", "--samples", "--bounces",
-                   "--seed", "--denoise", "--no-denoise", "--threads", "--quiet", "cornell"):
+                   "--seed", "--denoise", "--no-denoise", "--noise-target", "--threads", "--quiet",
+                   "cornell"):
         assert option in text
 
 
@@ -134,6 +135,9 @@ def test_help_documents_every_option(capsys):
     (["--samples", "0"], "bake.samples: must be positive"),
     (["--bounces", "-1"], "bake.bounces: must be >= 0"),
     (["--threads", "0"], "--threads must be at least 1"),
+    (["--noise-target", "0"], "bake.noise_target: must be positive"),
+    (["--noise-target", "-0.01"], "bake.noise_target: must be positive"),
+    (["--noise-target", "nan"], "bake.noise_target: expected a number"),
 ])
 def test_bad_options_are_one_clear_error(tmp_path, capsys, args, message):
     out = tmp_path / "baked.npz"
@@ -141,6 +145,19 @@ def test_bad_options_are_one_clear_error(tmp_path, capsys, args, message):
     err = capsys.readouterr().err.strip()
     assert message in err and len(err.splitlines()) == 1
     assert not out.exists()
+
+
+def test_noise_target_option_samples_adaptively_and_prints_the_spend(tmp_path, capsys):
+    out = tmp_path / "baked.npz"
+    args = ["--resolution", "32", "--samples", "256", "--bounces", "1", "--no-denoise"]
+    assert main(["bake", "cornell", "-o", str(out), *args, "--noise-target", "0.5"]) == 0
+    spend = [line for line in capsys.readouterr().out.splitlines()
+             if line.startswith("adaptive sampling:")]
+    assert len(spend) == 1 and "per texel (cap 256" in spend[0]
+    total = int(spend[0].split()[2])
+    texels = len(load_baked(out)["texels"])
+    assert 64 * texels <= total < 256 * texels    # >= MIN_ROUNDS rounds of 16, < the fixed budget
+    assert json.loads(str(load_baked(out)["scene_json"]))["bake"]["noise_target"] == 0.5
 
 
 @pytest.mark.slow

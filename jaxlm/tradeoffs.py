@@ -1,12 +1,16 @@
 """Accuracy against time, for notebooks/accuracy_vs_time.ipynb: each stage's knobs measured
 with the benchmarks' own code (benchmarks/merge.py runs the merges, benchmarks/optimize.py
-scores block orders, benchmarks/bc6h.py draws the blocks and times) or the library calls
-they time, so no figure is typed by hand.
+scores block orders, benchmarks/bc6h.py draws the blocks and times, benchmarks/bake_noise.py
+bakes at several sample counts or its JSON rows are read) or the library calls they time, so
+no figure is typed by hand.
 """
 
 from __future__ import annotations
 
+import argparse
+import functools
 import importlib.util
+import json
 import sys
 import time
 from dataclasses import dataclass
@@ -38,18 +42,82 @@ class Point:
     value: float     # reduction (merge) or RMSLE (blocks, BC6H)
 
 
+# ----------------------------------------------------------------------------- bake noise
+# The keys of benchmarks/bake_noise.py's rows (its --json file is a list of them).
+BAKE_NOISE_KEYS = ("scene", "spp", "denoise", "bake_s", "denoise_s", "noise", "bias", "merge", "texels")
+
+
+def bake_noise_rows(resolution: int, samples: tuple[int, ...], ref_samples: int,
+                    ref_spp: int = 0, ref_texels: int = 64) -> list[dict]:
+    """benchmarks/bake_noise.py's run_scene on its Cornell GI scene (rect lamp + sky, 1 bounce)
+    at `resolution`: one row per (samples, denoise) as its --json writes them, the
+    `ref_samples` rows last (one seed, so no noise). ref_spp > 0 also measures the bias against
+    Mitsuba 3 on `ref_texels` texels (else bias is None). It prints its table rows."""
+    bench = load_benchmark("bake_noise")
+    scene, tracer, atlas_samples, _ = bench.prepare(*bench.cornell_gi(resolution))
+    bench.light(scene, tracer, atlas_samples, 1, seed=0)   # warm-up: compilation is not bake time
+    args = argparse.Namespace(samples=list(samples), ref_samples=ref_samples, ref_spp=ref_spp,
+                              ref_texels=ref_texels)
+    return bench.run_scene("cornell", *bench.cornell_gi(resolution), args)
+
+
+def read_bake_noise_rows(paths) -> tuple[list[dict], dict[str, Path]]:
+    """The rows of benchmarks/bake_noise.py JSON files (`--json`) and the file each scene's
+    rows came from: per scene, the most recently written file that holds it (a rerun of one
+    scene replaces that scene only). Raises JaxlmError on a file that is not such a list."""
+    from jaxlm.errors import JaxlmError
+
+    rows, source = {}, {}
+    for path in sorted(map(Path, paths), key=lambda p: p.stat().st_mtime):
+        try:
+            data = json.loads(path.read_text())
+        except (OSError, ValueError) as e:
+            raise JaxlmError(f"{path}: not a bake_noise JSON file ({e})") from e
+        if not isinstance(data, list) or not all(isinstance(r, dict) and set(BAKE_NOISE_KEYS) <= set(r)
+                                                 for r in data):
+            raise JaxlmError(f"{path}: expected a list of rows with keys {', '.join(BAKE_NOISE_KEYS)}")
+        for scene in {r["scene"] for r in data}:
+            rows[scene] = [r for r in data if r["scene"] == scene]
+            source[scene] = path
+    return [r for scene in sorted(rows) for r in rows[scene]], dict(sorted(source.items()))
+
+
+def bake_noise_series(rows: list[dict], scene: str, denoise: bool) -> dict[str, np.ndarray]:
+    """One scene's rows with the given denoise flag as float64 arrays by spp: spp, bake_s,
+    noise (median relative noise, NaN on the one-seed reference rows), noise_rms, bias (NaN
+    where not measured) and merge (reduction)."""
+    mine = sorted((r for r in rows if r["scene"] == scene and r["denoise"] == denoise),
+                  key=lambda r: r["spp"])
+    nan = float("nan")
+    return {"spp": np.array([r["spp"] for r in mine], np.float64),
+            "bake_s": np.array([r["bake_s"] for r in mine], np.float64),
+            "noise": np.array([r["noise"][0] if r["noise"] else nan for r in mine], np.float64),
+            "noise_rms": np.array([r["noise"][1] if r["noise"] else nan for r in mine], np.float64),
+            "bias": np.array([nan if r["bias"] is None else r["bias"] for r in mine], np.float64),
+            "merge": np.array([r["merge"] for r in mine], np.float64)}
+
+
 # ----------------------------------------------------------------------------- merge
 MERGE_METHODS = ("exact", "kmeans-exact", "fast", "grid")
 
 
-def merge_methods_front(spec: str, n: int, methods=MERGE_METHODS, repeats: int = 3) -> list[Point]:
+@functools.cache
+def heavy_lock():
+    """The process's one benchmarks/merge.py HeavyLock (/tmp/jaxlm-heavy.lock): merge fronts
+    take it before their big runs and keep it; take() it first to hold it for a whole run."""
+    return load_benchmark("merge").HeavyLock()
+
+
+def merge_methods_front(spec: str, n: int, methods=MERGE_METHODS, repeats: int | dict[str, int] = 3) -> list[Point]:
     """benchmarks/merge.py's run_config for each method on data set `spec` (a baked.npz
-    path): reduction against the median warm wall time, each in its own subprocess."""
+    path): reduction against the median warm wall time, each in its own subprocess.
+    repeats: runs per method (the first is the cold one; with 1 the time is that cold
+    run's), or a dict method -> runs."""
     bench = load_benchmark("merge")
-    lock = bench.HeavyLock()  # held from the first big run until this front is done
     points = []
     for method in methods:
-        row = bench.run_config(spec, method, repeats, n, lock)
+        runs = repeats[method] if isinstance(repeats, dict) else repeats
+        row = bench.run_config(spec, method, runs, n, heavy_lock())
         if "error" in row:
             raise RuntimeError(f"benchmarks/merge.py {method} on {spec}: {row['error']}")
         points.append(Point("merge", method, row["time"], row["reduction"]))

@@ -33,3 +33,37 @@ def test_benchmark_modules_load():
     assert callable(T.load_benchmark("merge").run_config)
     assert callable(T.load_benchmark("optimize").lighting_rmsle)
     assert callable(T.load_benchmark("bc6h").lighting_blocks)
+    assert callable(T.load_benchmark("bake_noise").run_scene)
+
+
+def _bake_noise_row(scene, spp, denoise, merge, noise=(0.05, 0.1), bias=1.0):
+    return dict(scene=scene, spp=spp, denoise=denoise, bake_s=spp / 10, denoise_s=0.1 * denoise,
+                noise=list(noise) if noise else None, bias=bias, merge=merge, texels=100)
+
+
+def test_bake_noise_rows_come_per_scene_from_the_newest_file(tmp_path):
+    import json
+    import os
+
+    old, new = tmp_path / "old.json", tmp_path / "new.json"
+    old.write_text(json.dumps([_bake_noise_row("cornell", 16, False, 0.1),
+                               _bake_noise_row("monastery", 16, False, 0.2)]))
+    new.write_text(json.dumps([_bake_noise_row("monastery", 16, False, 0.3),
+                               _bake_noise_row("monastery", 64, True, 0.4, noise=None, bias=None)]))
+    os.utime(old, (1, 1))
+    rows, source = T.read_bake_noise_rows([new, old])
+    assert source == {"cornell": old, "monastery": new}
+    assert [(r["scene"], r["merge"]) for r in rows] == [("cornell", 0.1), ("monastery", 0.3), ("monastery", 0.4)]
+    s = T.bake_noise_series(rows, "monastery", denoise=True)
+    assert s["spp"].tolist() == [64] and np.isnan(s["noise"][0]) and np.isnan(s["bias"][0])
+    assert T.bake_noise_series(rows, "monastery", denoise=False)["noise_rms"].tolist() == [0.1]
+
+
+@pytest.mark.parametrize("text", ["not json", '{"scene": "cornell"}', '[{"scene": "cornell", "spp": 16}]'])
+def test_bake_noise_rows_reject_other_files(tmp_path, text):
+    from jaxlm.errors import JaxlmError
+
+    path = tmp_path / "rows.json"
+    path.write_text(text)
+    with pytest.raises(JaxlmError, match="rows.json"):
+        T.read_bake_noise_rows([path])

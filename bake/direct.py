@@ -11,7 +11,8 @@ Rect lights: area sampling, `samples` points per texel, weight cos_L·A/r²; the
 irradiance-weighted mean direction of the visible samples. Sky (uniform radiance over the
 sphere, occluded by geometry): directions from the mixture of cosine lobes about b_k (bounded
 weights), self-normalised to the exact unoccluded integrals (`normalised_mean`), so open sky is
-noise-free; its dir is the cosine-weighted mean unoccluded direction. Rect and sky count as
+noise-free; its dir is the cosine-weighted mean unoccluded direction, estimated as π n minus
+the occluded directions' share. Rect and sky count as
 lights for dom. All in float64 per chunk.
 """
 
@@ -171,7 +172,11 @@ def sky_chunk(tracer: Tracer, plan: Plan, texel: np.ndarray, position: np.ndarra
     visible[rows[blocked], cols[blocked]] = False
     g_b = normalised_mean(w_b, visible[..., None], lobe_integrals(basis, normal))
     g_n = normalised_mean(w_n, visible, np.full(m, np.pi))
-    acc.add_light(plan.sky.colors, g_b, g_n, _mean_direction(w_n * visible, omega))
+    # dir: the unoccluded ∫ cos·ω dω = π n is known, so only the occluded directions are
+    # estimated (a control variate: open texels get exactly n, others 2-3x less noise)
+    hidden = np.einsum("ms,msc->mc", w_n * (valid & ~visible), omega) / s
+    vector = np.where((g_n > 0)[:, None], np.pi * normal - hidden, 0.0)
+    acc.add_light(plan.sky.colors, g_b, g_n, _mean_direction(np.ones((m, 1)), vector[:, None]))
 
 
 def sampled_chunk(tracer: Tracer, plan: Plan, texel: np.ndarray, position: np.ndarray,

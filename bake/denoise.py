@@ -24,13 +24,16 @@ Per-chart tiles with private margins would isolate charts fully, but real levels
 thousands of charts of a few texels (the monastery at 1024²: 35k charts, mean 6 texels), for
 which such a canvas is 60x the texel count; the atlas itself is ~1-5x.
 
+After OIDN, an edge-aware a-trous filter within each chart (`smooth_charts`) averages what
+OIDN leaves (~1.5% at 64 samples on the monastery, against the merge rule's 1%) where the
+lighting is smooth, and stops at chart borders, creases (normals) and light edges (relative
+luminance steps, per map). It also smooths the sampled light's dir (OIDN takes no signed
+values; a sky dir at 64 samples scatters by ~1.5 degrees), as dom-weighted vectors.
+
 Only sampled effects are denoised (sky, rect lights, indirect: `Lighting.stochastic`); delta
 lights are exact (`Lighting.delta`) and are recombined untouched by the lighting stage's own
-`combine` (b maps add; dom/dir from the stronger part). The direction maps are not denoised:
-they are unit vectors, not HDR colour. When a sampled rect light is a texel's dominant light,
-its direction is a mean of sampled directions and is somewhat noisy; it is left as baked.
-A chart of one texel, or a few, is left nearly as noisy as it came: there is nothing around it
-in the atlas to average with.
+`combine` (b maps add; dom/dir from the stronger part). A chart of one texel, or a few, is
+left nearly as noisy as it came: there is nothing around it in the atlas to average with.
 """
 
 from __future__ import annotations
@@ -38,6 +41,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 import pyoidn
 from scipy import ndimage
@@ -45,12 +49,19 @@ from tqdm import tqdm
 
 from bake.lighting import combine
 from jaxlm.errors import JaxlmError
-from jaxlm.io import CHANNELS
+from jaxlm.io import CHANNELS, CONFIGS
 
 # dom, b0, b1, b2 of each config; the dir channels stay as baked (unit vectors, not HDR colour)
 COLOUR_CHANNELS = np.array([c for c, name in enumerate(CHANNELS) if ".dir." not in name])
 FILL_SIGMA = 2.0    # Gaussian of the dilation, in texels
 FILL_RADIUS = 6     # its truncation
+# The edge-aware smoothing after OIDN (`smooth_charts`); chosen on a monastery crop against a
+# 4096-sample bake (benchmarks/bake_noise.py)
+SMOOTH_LEVELS = 5        # a-trous levels: steps 1, 2, 4, .. texels, a reach of 2 (2^L - 1)
+SMOOTH_SIGMA = 0.2       # range stop: relative luminance difference of a map, per level ...
+SMOOTH_DECAY = 0.7       # ... times this at each level
+SMOOTH_NORMAL_POWER = 64.0   # normal stop: weight (n_i . n_j)^power
+_B3 = np.array([1 / 16, 1 / 4, 3 / 8, 1 / 4, 1 / 16])   # the a-trous B3-spline taps
 
 
 @dataclass(frozen=True)
@@ -198,24 +209,138 @@ def denoise_atlas(values: np.ndarray, texel_xy: np.ndarray, atlas_size, chart_id
     return out
 
 
-def denoise_lighting(lighting, samples, *, enabled: bool = True,
+@numba.njit(parallel=True, cache=True)
+def _atrous_level(values, n_guide, normal, chart, dark, lut, xy, width, step, sigma, power, out):
+    """One a-trous level: out[i] = the normalised weighted mean of values over the 5x5 taps
+    `step` texels apart around texel i, each weighted by the B3 spline, the normal stop and
+    the range stop of the first n_guide RGB maps; taps off the atlas, empty, dark or in
+    another chart count 0. Texel order and sums are fixed: the same bytes on any thread count."""
+    n, c = values.shape
+    height = lut.shape[0] // width
+    for i in numba.prange(n):
+        if dark[i]:
+            for k in range(c):
+                out[i, k] = values[i, k]
+            continue
+        acc = np.zeros(c)
+        total = 0.0
+        for dy in range(-2, 3):
+            y = xy[i, 1] + dy * step
+            if y < 0 or y >= height:
+                continue
+            for dx in range(-2, 3):
+                x = xy[i, 0] + dx * step
+                if x < 0 or x >= width:
+                    continue
+                j = lut[y * width + x]
+                if j < 0 or dark[j] or chart[j] != chart[i]:
+                    continue
+                cos = normal[i, 0] * normal[j, 0] + normal[i, 1] * normal[j, 1] \
+                    + normal[i, 2] * normal[j, 2]
+                if cos <= 0.0:
+                    continue
+                worst = 0.0
+                for m in range(n_guide):
+                    gi = values[i, 3 * m] + values[i, 3 * m + 1] + values[i, 3 * m + 2]
+                    gj = values[j, 3 * m] + values[j, 3 * m + 1] + values[j, 3 * m + 2]
+                    if gi + gj > 0.0:
+                        r = 2.0 * (gi - gj) / (sigma * (gi + gj))
+                        worst = max(worst, r * r)
+                w = _B3[dx + 2] * _B3[dy + 2] * cos ** power * np.exp(-0.5 * worst)
+                total += w
+                for k in range(c):
+                    acc[k] += w * values[j, k]
+        for k in range(c):
+            out[i, k] = acc[k] / total
+
+
+def smooth_charts(values: np.ndarray, n_guide: int, normal: np.ndarray, chart: np.ndarray,
+                  texel_xy: np.ndarray, atlas_size, *, levels: int = SMOOTH_LEVELS,
+                  sigma: float = SMOOTH_SIGMA, decay: float = SMOOTH_DECAY,
+                  power: float = SMOOTH_NORMAL_POWER) -> np.ndarray:
+    """Edge-aware smoothing within charts (an edge-avoiding a-trous wavelet filter, Dammertz
+    et al. 2010): what OIDN leaves, ~1.5% noise at 64 samples, is still far above the merge
+    rule's 1%, and lighting that is smooth in truth should come out smooth enough to merge.
+
+    values: float (N, C), its first 3·n_guide columns RGB maps (non-negative) that steer the
+    range stop, the rest (signed, e.g. direction vectors) smoothed with the same weights;
+    normal: (N, 3) unit; chart: int (N,); texel_xy: int (N, 2); atlas_size: (W, H).
+    Returns float32 (N, C). Every result is a convex combination of texels of its own chart
+    (no leaks across charts, no new extremes); texels whose guide maps are all 0 (no sampled
+    light) neither change nor contribute. The range stop compares each map's mean RGB
+    relatively, 2|g_i - g_j| / (g_i + g_j) against sigma · decay^level, so a contact shadow or
+    a light's edge stays sharp while differences at the noise level are averaged away.
+    """
+    width, height = int(atlas_size[0]), int(atlas_size[1])
+    xy = np.ascontiguousarray(texel_xy, np.int64)
+    lut = np.full(width * height, -1, np.int64)
+    lut[xy[:, 1] * width + xy[:, 0]] = np.arange(len(xy))
+    v = np.array(values, np.float32)                 # a private copy: the levels swap buffers
+    dark = ~np.any(v[:, :3 * n_guide] > 0, axis=1)
+    normal = np.ascontiguousarray(normal, np.float64)
+    chart = np.ascontiguousarray(chart, np.int64)
+    out = np.empty_like(v)
+    for level in range(levels):
+        _atrous_level(v, n_guide, normal, chart, dark, lut, xy, width, 1 << level,
+                      sigma * decay ** level, power, out)
+        v, out = out, v
+    return v
+
+
+def _smooth_stochastic(stochastic: np.ndarray, samples, chart: np.ndarray) -> np.ndarray:
+    """smooth_charts on a bake's denoised stochastic part (N, 30) float32: its colour maps and
+    its dir vectors (weighted by the dom luminance, so a texel's direction counts as much as its
+    light, then renormalised), once per distinct config. samples: bake.types.Samples (normal,
+    texel_xy, atlas_size); chart: int (N,). Returns float32 (N, 30)."""
+    starts = [CHANNELS.index(f"{config}.dir.x") for config in CONFIGS]
+    distinct = [starts[0]] + [c0 for c0 in starts[1:]
+                              if not np.array_equal(stochastic[:, c0:c0 + 15],
+                                                    stochastic[:, starts[0]:starts[0] + 15])]
+    columns = []
+    for c0 in distinct:
+        weight = stochastic[:, c0 + 3:c0 + 6].mean(axis=1, dtype=np.float64)[:, None]
+        columns += [stochastic[:, c0 + 3:c0 + 15], stochastic[:, c0:c0 + 3] * weight]
+    colour = np.concatenate(columns[0::2], axis=1)
+    vectors = np.concatenate(columns[1::2], axis=1)
+    smoothed = smooth_charts(np.concatenate([colour, vectors], axis=1), colour.shape[1] // 3,
+                             samples.normal, chart, samples.texel_xy, samples.atlas_size)
+    out = stochastic.copy()
+    for k, c0 in enumerate(distinct):
+        out[:, c0 + 3:c0 + 15] = smoothed[:, 12 * k:12 * k + 12]
+        d = smoothed[:, colour.shape[1] + 3 * k:colour.shape[1] + 3 * k + 3]
+        length = np.linalg.norm(d, axis=1, keepdims=True)
+        out[:, c0:c0 + 3] = np.divide(d, length, out=np.zeros_like(d), where=length > 0)
+    for c0 in starts:
+        if c0 not in distinct:
+            out[:, c0:c0 + 15] = out[:, starts[0]:starts[0] + 15]
+    return out
+
+
+def denoise_lighting(lighting, samples, *, enabled: bool = True, smooth: bool = True,
                      progress: bool = True) -> np.ndarray:
     """The bake's texels with their stochastic part denoised.
 
     lighting: bake.lighting.Lighting (texels, delta: the exact part, stochastic: the sampled
     part or None, both float32 (N, 30)); samples: bake.types.Samples (texel_xy, atlas_size,
-    optional extra["chart"], the chart of each sample). Returns lighting.texels itself when
-    disabled or nothing was sampled (the denoiser does not run); else
-    `combine(delta, denoised stochastic)`, float32 (N, 30), and records timings["denoise"].
+    normal, optional extra["chart"], the chart of each sample). smooth: run `smooth_charts`
+    after OIDN. Returns lighting.texels itself when disabled or nothing was sampled (the
+    denoiser does not run); else `combine(delta, denoised stochastic)`, float32 (N, 30), and
+    records timings["denoise"] (with its parts "denoise.oidn", "denoise.smooth").
     """
     stochastic = lighting.stochastic
     if not enabled or stochastic is None or not np.any(stochastic[:, COLOUR_CHANNELS]):
         return lighting.texels
     t0 = time.perf_counter()
+    chart = samples.extra.get("chart")
+    if chart is None:
+        chart = chart_labels(samples.texel_xy, samples.atlas_size)
     denoised = stochastic.copy()
     denoised[:, COLOUR_CHANNELS] = denoise_atlas(stochastic[:, COLOUR_CHANNELS], samples.texel_xy,
-                                                 samples.atlas_size, samples.extra.get("chart"),
-                                                 progress=progress)
+                                                 samples.atlas_size, chart, progress=progress)
+    lighting.timings["denoise.oidn"] = time.perf_counter() - t0
+    if smooth:
+        denoised = _smooth_stochastic(denoised, samples, chart)
+        lighting.timings["denoise.smooth"] = time.perf_counter() - t0 - lighting.timings["denoise.oidn"]
     texels = combine(lighting.delta, denoised)
     lighting.timings["denoise"] = time.perf_counter() - t0
     return texels

@@ -129,7 +129,8 @@ def lighting_of(exact, stochastic):
 
 def test_denoise_lighting_keeps_exact_part_and_directions():
     xy, _ = atlas((8, 72, 8, 72))
-    samples = SimpleNamespace(texel_xy=xy, atlas_size=(128, 128), extra={})
+    samples = SimpleNamespace(texel_xy=xy, atlas_size=(128, 128), extra={},
+                              normal=np.tile([0.0, 0.0, 1.0], (len(xy), 1)))
     n = len(xy)
     exact = np.zeros((n, 30), np.float32)
     sharp = np.where(xy[:, 0] < 40, 3.0, 0.0)                 # a hard delta-light shadow edge
@@ -141,7 +142,7 @@ def test_denoise_lighting_keeps_exact_part_and_directions():
     stochastic[:, 15:18] = (1.0, 0.0, 0.0)                    # lq.dir of a sampled light
     lighting = lighting_of(exact, stochastic)
     texels = dn.denoise_lighting(lighting, samples, progress=False)
-    dirs = [0, 1, 2, 15, 16, 17]
+    dirs = [0, 1, 2, 15, 16, 17]                              # a constant sampled dir stays
     assert np.array_equal(texels[:, dirs], lighting.texels[:, dirs])
     b_maps = [c for c, name in enumerate(CHANNELS) if name.split(".")[1] in ("b0", "b1", "b2")]
     residual = texels[:, b_maps] - exact[:, b_maps]           # the denoised stochastic part

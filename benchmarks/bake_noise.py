@@ -7,11 +7,16 @@ same atlas; the denoiser (bake/denoise.py) runs on each. Columns:
 - noise med / rms: residual noise from the two seeds a, b: the median and the RMS over lit
   b-map entries of |a - b| / (sqrt(2) * (a + b) / 2), estimates of the relative standard
   deviation per texel (the RMS is dominated by the worst texels: lamp borders, corners);
+- err med / p90: the relative error of the b maps against the reference bake (below, raw,
+  seed 0) per lit texel entry, median and 90th percentile: what smoothing costs in accuracy
+  (it includes the reference's own noise, ~0.5% at 4096 samples);
 - bias: mean ratio baker / Mitsuba 3 of the b maps (both configs) on a fixed random subsample
   of texels (tests/bake/mitsuba_ref.py, `--ref-spp` samples), seed 0;
 - merge: reduction 1 - M/N of the exact greedy merge at eps = 1% (jaxlm.merge.exact), seed 0.
 The last rows per scene bake `--ref-samples` (4096) samples, one seed: the goal compares the
-64-sample denoised merge reduction with theirs.
+64-sample denoised merge reduction with theirs (raw and denoised both printed). That bake is
+cached in /work/bench_data/bake_noise_cache, keyed by the scene, texels and lighting code.
+The denoiser is OIDN plus the edge-aware smoothing within charts (`--no-smooth`: OIDN only).
 
 The monastery is baked as a crop at the texel density of the full level's 3500² atlas, so its
 charts have their real size: the faces whose centroid lies in the `--crop`-metre (x, z)
@@ -23,6 +28,10 @@ bake/unwrap.py's packing) with synthetic noisy maps, and compares it with the li
 a 64-sample bake there, extrapolated from the crop's time per texel (a full 3500² GI bake
 takes too long for this shared 2-core machine; the extrapolation is printed as such).
 
+`--denoise-npz BAKED.npz --bake-log LOG` re-times the denoise stage on a real bake's atlas
+(e.g. a 64-sample 3500² GI bake of the full level) and compares it with the stage times that
+bake's `jaxlm bake` log printed: a measurement, not an extrapolation.
+
 Run: python benchmarks/bake_noise.py [--scenes cornell monastery] [--denoise-3500]
 (heavy: run as `flock /tmp/jaxlm-heavy.lock python benchmarks/bake_noise.py`).
 """
@@ -30,7 +39,9 @@ Run: python benchmarks/bake_noise.py [--scenes cornell monastery] [--denoise-350
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
+import re
 import sys
 import time
 from pathlib import Path
@@ -44,7 +55,8 @@ sys.path.insert(0, str(ROOT))
 
 from bake.bake import render_mesh  # noqa: E402
 from bake.denoise import COLOUR_CHANNELS, denoise_atlas, denoise_lighting  # noqa: E402
-from bake.lighting import compute_lighting  # noqa: E402
+from bake.lighting import Lighting, combine, compute_lighting  # noqa: E402
+from bake.plan import make_plan  # noqa: E402
 from bake.raster import cover, rasterize  # noqa: E402
 from bake.scene import cornell_dict, scene_from_dict, with_settings  # noqa: E402
 from bake.trace import Tracer  # noqa: E402
@@ -133,6 +145,31 @@ def light(scene, tracer, samples, spp: int, seed: int):
     return lighting, time.perf_counter() - start
 
 
+# what a cached bake depends on besides the scene: the lighting code and the texel layout
+LIGHTING_CODE = ("direct", "indirect", "kernels", "lighting", "plan", "raster", "sampling",
+                 "scene", "trace", "unwrap")
+
+
+def cached_light(name: str, scene, tracer, samples, spp: int, seed: int):
+    """`light`, kept in BENCH_DATA/bake_noise_cache keyed by the scene, the texels, spp, seed
+    and the lighting code's source: a 4096-sample reference is baked once per code version.
+    The seconds are those of the bake that filled the cache."""
+    key = hashlib.sha256(scene.source_json.encode() + samples.position.tobytes())
+    for module in LIGHTING_CODE:
+        key.update((ROOT / "bake" / f"{module}.py").read_bytes())
+    path = BENCH_DATA / "bake_noise_cache" / f"{name}_{spp}spp_seed{seed}_{key.hexdigest()[:16]}.npz"
+    if path.exists():
+        z = np.load(path)
+        delta, stochastic = z["delta"], z["stochastic"]
+        print(f"  {spp} spp seed {seed}: cached in {path}", flush=True)
+        return Lighting(texels=combine(delta, stochastic), delta=delta, stochastic=stochastic,
+                        rays={}, culled={}, plan=make_plan(scene)), float(z["seconds"])
+    lighting, seconds = light(scene, tracer, samples, spp, seed)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    np.savez(path, delta=lighting.delta, stochastic=lighting.stochastic, seconds=seconds)
+    return lighting, seconds
+
+
 def residual_noise(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
     """(median, RMS) relative per-texel standard deviation from two seeds' texels (N, 30)."""
     a, b = a[:, B_MAPS].astype(np.float64), b[:, B_MAPS].astype(np.float64)
@@ -140,6 +177,15 @@ def residual_noise(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
     lit = mean > 1e-3 * mean.mean()
     rel = np.abs(a - b)[lit] / mean[lit] / np.sqrt(2)
     return float(np.median(rel)), float(np.sqrt(np.mean(rel ** 2)))
+
+
+def reference_error(texels: np.ndarray, reference: np.ndarray) -> tuple[float, float]:
+    """(median, 90th percentile) relative per-texel error of the b maps against the reference
+    bake's (N, 30), over its lit entries (it includes the reference's own noise)."""
+    a, ref = texels[:, B_MAPS].astype(np.float64), reference[:, B_MAPS].astype(np.float64)
+    lit = ref > 1e-3 * ref.mean()
+    rel = np.abs(a - ref)[lit] / ref[lit]
+    return float(np.median(rel)), float(np.percentile(rel, 90))
 
 
 def mean_ratio(texels: np.ndarray, idx: np.ndarray, reference: np.ndarray) -> float:
@@ -174,20 +220,25 @@ def run_scene(name: str, d: dict, base_dir: Path, args) -> list[dict]:
     if reference is not None:
         print(f"  Mitsuba reference: {len(idx)} texels x {args.ref_spp} spp in "
               f"{time.perf_counter() - t0:.1f} s", flush=True)
+    ref_lighting, ref_seconds = cached_light(name, scene, tracer, samples, args.ref_samples, 0)
     rows = []
     for spp in args.samples + [args.ref_samples]:
         reference_row = spp == args.ref_samples
-        la, ta = light(scene, tracer, samples, spp, seed=0)
+        la, ta = (ref_lighting, ref_seconds) if reference_row else light(scene, tracer, samples,
+                                                                          spp, seed=0)
         lb = None if reference_row else light(scene, tracer, samples, spp, seed=1)[0]
         for denoise in (False, True):
             if denoise:
-                a = denoise_lighting(la, samples, progress=False)
+                a = denoise_lighting(la, samples, smooth=args.smooth, progress=False)
                 t_denoise = la.timings["denoise"]
-                b = None if lb is None else denoise_lighting(lb, samples, progress=False)
+                b = None if lb is None else denoise_lighting(lb, samples, smooth=args.smooth,
+                                                             progress=False)
             else:
                 a, b, t_denoise = la.texels, None if lb is None else lb.texels, 0.0
             row = {"scene": name, "spp": spp, "denoise": denoise, "bake_s": ta + t_denoise,
                    "denoise_s": t_denoise, "noise": residual_noise(a, b) if b is not None else None,
+                   "error": None if reference_row and not denoise
+                   else reference_error(a, ref_lighting.texels),
                    "bias": mean_ratio(a, idx, reference) if reference is not None else None,
                    "merge": merge_reduction(a), "texels": n}
             rows.append(row)
@@ -196,16 +247,20 @@ def run_scene(name: str, d: dict, base_dir: Path, args) -> list[dict]:
 
 
 def format_row(r: dict) -> str:
-    noise = (f"{100 * r['noise'][0]:8.2f}% | {100 * r['noise'][1]:8.2f}%" if r["noise"] is not None
-             else "        - |         -")
+    def pair(v):
+        return (f"{100 * v[0]:8.2f}% | {100 * v[1]:8.2f}%" if v is not None
+                else "        - |         -")
+
     bias = f"{r['bias']:7.4f}" if r["bias"] is not None else "      -"
     return (f"| {r['scene']:<10} | {r['spp']:>5} | {'on ' if r['denoise'] else 'off'} | "
-            f"{r['bake_s']:8.1f} | {r['denoise_s']:6.1f} | {noise} | {bias} | "
-            f"{100 * r['merge']:6.1f}% |")
+            f"{r['bake_s']:8.1f} | {r['denoise_s']:6.1f} | {pair(r['noise'])} | "
+            f"{pair(r.get('error'))} | {bias} | {100 * r['merge']:6.1f}% |")
 
 
-HEADER = ("| scene      |   spp | dn  |   bake s |   dn s | noise med | noise rms |    bias |   merge |\n"
-          "|------------|-------|-----|----------|--------|-----------|-----------|---------|---------|")
+HEADER = ("| scene      |   spp | dn  |   bake s |   dn s | noise med | noise rms |   err med |"
+          "   err p90 |    bias |   merge |\n"
+          "|------------|-------|-----|----------|--------|-----------|-----------|-----------|"
+          "-----------|---------|---------|")
 
 
 def goals(rows: list[dict], ref_samples: int) -> None:
@@ -255,6 +310,40 @@ def denoise_cost_3500(rows: list[dict], level) -> None:
               f"{'met' if t_denoise <= 0.3 * bake else 'NOT met'})")
 
 
+def denoise_cost_real(baked_path: Path, log_path: Path | None, smooth: bool) -> None:
+    """Re-time the bake's denoise stage on a real bake's atlas (its charts, normals, coverage)
+    and compare it with that bake's own stage times from its log (`jaxlm bake` prints them).
+
+    baked.npz keeps only the final texels, not the sampled part apart: they stand in for it
+    (the denoiser's time depends on the atlas and the maps, not on the values)."""
+    from types import SimpleNamespace
+
+    z = np.load(baked_path)
+    texels = z["texels"]
+    samples = SimpleNamespace(texel_xy=z["texel_xy"], atlas_size=tuple(z["atlas_size"]),
+                              normal=z["normal"], extra={"chart": z["chart"]})
+    lighting = Lighting(texels=texels, delta=np.zeros_like(texels), stochastic=texels, rays={},
+                        culled={}, plan=None)
+    print(f"\n{baked_path.name}: {len(texels):,} texels, atlas {samples.atlas_size}", flush=True)
+    denoise_lighting(lighting, samples, smooth=smooth, progress=True)
+    t = lighting.timings
+    print(f"  denoise stage re-timed: {t['denoise']:.1f} s (OIDN {t['denoise.oidn']:.1f} s, "
+          f"smoothing {t.get('denoise.smooth', 0.0):.1f} s)")
+    stages = None
+    if log_path is not None and log_path.exists():
+        lines = [ln for ln in log_path.read_text().splitlines() if ln.startswith("stages:")]
+        if lines:
+            stages = {k: float(v) for k, v in re.findall(r"(\w+) ([\d.]+) s", lines[-1])}
+    if not stages:
+        print(f"  no 'stages:' line in {log_path}: no bake time to compare with")
+        return
+    bake = sum(v for k, v in stages.items() if k not in ("denoise", "total"))
+    print(f"  that bake's log: lighting {stages.get('lighting', 0):.1f} s, its own denoise stage "
+          f"{stages.get('denoise', 0):.1f} s, all other stages {bake:.1f} s")
+    print(f"  denoising (re-timed) adds {100 * t['denoise'] / bake:.0f}% to the bake "
+          f"(goal <= 30%: {'met' if t['denoise'] <= 0.3 * bake else 'NOT met'})")
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--scenes", nargs="+", default=["cornell", "monastery"],
@@ -267,7 +356,13 @@ def main() -> None:
                    help="most surface (m²) the crop may hold: its cost")
     p.add_argument("--ref-texels", type=int, default=256, help="texels compared with Mitsuba")
     p.add_argument("--ref-spp", type=int, default=4096, help="Mitsuba samples (0: skip)")
+    p.add_argument("--smooth", action=argparse.BooleanOptionalAction, default=True,
+                   help="the edge-aware smoothing after OIDN (bake.denoise.smooth_charts)")
     p.add_argument("--denoise-3500", action="store_true")
+    p.add_argument("--denoise-npz", type=Path, metavar="BAKED.npz",
+                   help="re-time the denoise stage on this real bake (see --bake-log)")
+    p.add_argument("--bake-log", type=Path, metavar="LOG",
+                   help="the `jaxlm bake` log of --denoise-npz, for its stage times")
     p.add_argument("--json", type=Path, help="also write the rows here")
     args = p.parse_args()
 
@@ -280,6 +375,8 @@ def main() -> None:
               f"{level[0]:.2f} texels/m (unwrap + cover {time.perf_counter() - t0:.1f} s)")
         scenes["monastery"] = lambda: monastery_crop(level[0], args.crop, args.crop_area)
     rows = []
+    if args.denoise_npz:
+        denoise_cost_real(args.denoise_npz, args.bake_log, args.smooth)
     for name in args.scenes:
         rows += run_scene(name, *scenes[name](), args)
     print("\n" + HEADER)

@@ -110,14 +110,18 @@ def _block_bounds(seg: np.ndarray, size: int) -> np.ndarray:
     return np.array(bounds)
 
 
-def _run_blocks(kernel, n_args: int, x: np.ndarray, seg: np.ndarray, eps: float, abs_tol: float) -> np.ndarray:
+def _run_blocks(kernel, n_args: int, x: np.ndarray, seg: np.ndarray, eps: float, abs_tol: float,
+                rows: np.ndarray | None = None) -> np.ndarray:
     """bool (n,): kernel applied to blocks of whole segments, n_devices blocks per call.
 
-    x: float32 (n, C) sorted by seg int32 (n,); the first row of each segment is its seed.
-    Every call has the same shape (blocks padded to a power of two, at most CHUNK_ROWS
-    unless a segment is longer), so the kernel compiles once per size class and the
-    buffers stay small. The kernel gets (x, seg, seed_of, is_seed, valid)[:n_args] in
-    block-local indices; padding rows are invalid.
+    x: float32 (R, C); rows: int (n,) the rows of x to process (None: all, n = R), in the
+    order of seg int32 (n,) nondecreasing; the first row of each segment is its seed.
+    Rows are gathered block by block into buffers allocated once, so no (n, C) copy is
+    made. Every call has the same shape (blocks padded to a power of two, at most
+    CHUNK_ROWS unless a segment is longer), so the kernel compiles once per size class.
+    The kernel gets (x, seg, seed_of, is_seed, valid)[:n_args] in block-local indices;
+    padding rows are invalid and in a trailing segment of their own, so whatever they hold
+    (stale rows of earlier blocks) changes no valid row's result.
     """
     n = len(seg)
     if n == 0:
@@ -128,17 +132,24 @@ def _run_blocks(kernel, n_args: int, x: np.ndarray, seg: np.ndarray, eps: float,
     size = max(_MIN_LOCAL, _pow2(longest), min(CHUNK_ROWS, _pow2(-(-n // n_dev))))
     bounds = _block_bounds(seg, size)
     kernel_fn = _sharded(kernel, n_args, n_dev, eps, abs_tol)
+    xb = np.zeros((n_dev * size, x.shape[1]), np.float32)
+    segb = np.zeros(n_dev * size, np.int32)
+    seed_of = np.zeros(n_dev * size, np.int32)
+    is_seed = np.zeros(n_dev * size, bool)
+    valid = np.zeros(n_dev * size, bool)
     out = np.empty(n, bool)
     for first_block in range(0, len(bounds) - 1, n_dev):
-        xb = np.zeros((n_dev * size, x.shape[1]), np.float32)
-        segb = np.zeros(n_dev * size, np.int32)
-        seed_of = np.zeros(n_dev * size, np.int32)
-        is_seed = np.zeros(n_dev * size, bool)
-        valid = np.zeros(n_dev * size, bool)
         blocks = [(bounds[i], bounds[i + 1]) for i in range(first_block, min(first_block + n_dev, len(bounds) - 1))]
+        valid[:] = False
+        is_seed[:] = False
+        segb[:] = 0
+        seed_of[:] = 0
         for d, (a, b) in enumerate(blocks):
             o = d * size
-            xb[o:o + b - a] = x[a:b]
+            if rows is None:
+                xb[o:o + b - a] = x[a:b]
+            else:
+                np.take(x, rows[a:b], axis=0, out=xb[o:o + b - a])
             first = is_start[a:b].copy()
             first[0] = True
             local_seg = np.cumsum(first) - 1
@@ -168,7 +179,7 @@ def greedy_round(x: np.ndarray, seg: np.ndarray, eps: float, abs_tol: float) -> 
     """
     cand = np.flatnonzero(_run_blocks(_window_local, 3, x, seg, eps, abs_tol))
     keep = np.zeros(len(seg), bool)
-    keep[cand] = _run_blocks(_prune_local, 5, x[cand], seg[cand], eps, abs_tol)
+    keep[cand] = _run_blocks(_prune_local, 5, x, seg[cand], eps, abs_tol, rows=cand)  # no x[cand] copy
     return keep
 
 

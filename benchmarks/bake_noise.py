@@ -320,8 +320,9 @@ def denoise_cost_real(baked_path: Path, log_path: Path | None, smooth: bool) -> 
 
     z = np.load(baked_path)
     texels = z["texels"]
-    samples = SimpleNamespace(texel_xy=z["texel_xy"], atlas_size=tuple(z["atlas_size"]),
-                              normal=z["normal"], extra={"chart": z["chart"]})
+    samples = SimpleNamespace(texel_xy=z["texel_xy"], normal=z["normal"],
+                              atlas_size=tuple(int(v) for v in z["atlas_size"]),
+                              extra={"chart": z["chart"]})
     lighting = Lighting(texels=texels, delta=np.zeros_like(texels), stochastic=texels, rays={},
                         culled={}, plan=None)
     print(f"\n{baked_path.name}: {len(texels):,} texels, atlas {samples.atlas_size}", flush=True)
@@ -339,7 +340,7 @@ def denoise_cost_real(baked_path: Path, log_path: Path | None, smooth: bool) -> 
         return
     bake = sum(v for k, v in stages.items() if k not in ("denoise", "total"))
     print(f"  that bake's log: lighting {stages.get('lighting', 0):.1f} s, its own denoise stage "
-          f"{stages.get('denoise', 0):.1f} s, all other stages {bake:.1f} s")
+          f"{stages.get('denoise', 0):.1f} s, the bake without it {bake:.1f} s")
     print(f"  denoising (re-timed) adds {100 * t['denoise'] / bake:.0f}% to the bake "
           f"(goal <= 30%: {'met' if t['denoise'] <= 0.3 * bake else 'NOT met'})")
 

@@ -12,9 +12,11 @@ import functools
 import importlib.util
 import json
 import sys
+import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from unittest import mock
 
 import numpy as np
 
@@ -52,13 +54,17 @@ def bake_noise_rows(resolution: int, samples: tuple[int, ...], ref_samples: int,
     """benchmarks/bake_noise.py's run_scene on its Cornell GI scene (rect lamp + sky, 1 bounce)
     at `resolution`: one row per (samples, denoise) as its --json writes them, the
     `ref_samples` rows last (one seed, so no noise). ref_spp > 0 also measures the bias against
-    Mitsuba 3 on `ref_texels` texels (else bias is None). It prints its table rows."""
+    Mitsuba 3 on `ref_texels` texels (else bias is None). The denoiser runs as the benchmark's
+    default (OIDN + smoothing). It prints its table rows."""
     bench = load_benchmark("bake_noise")
     scene, tracer, atlas_samples, _ = bench.prepare(*bench.cornell_gi(resolution))
     bench.light(scene, tracer, atlas_samples, 1, seed=0)   # warm-up: compilation is not bake time
     args = argparse.Namespace(samples=list(samples), ref_samples=ref_samples, ref_spp=ref_spp,
-                              ref_texels=ref_texels)
-    return bench.run_scene("cornell", *bench.cornell_gi(resolution), args)
+                              ref_texels=ref_texels, smooth=True)
+    # The benchmark caches its reference bakes in its BENCH_DATA: keep this small run's apart.
+    with tempfile.TemporaryDirectory(prefix="jaxlm-bake-noise-") as tmp, \
+            mock.patch.object(bench, "BENCH_DATA", Path(tmp)):
+        return bench.run_scene("cornell", *bench.cornell_gi(resolution), args)
 
 
 def read_bake_noise_rows(paths) -> tuple[list[dict], dict[str, Path]]:
@@ -84,8 +90,9 @@ def read_bake_noise_rows(paths) -> tuple[list[dict], dict[str, Path]]:
 
 def bake_noise_series(rows: list[dict], scene: str, denoise: bool) -> dict[str, np.ndarray]:
     """One scene's rows with the given denoise flag as float64 arrays by spp: spp, bake_s,
-    noise (median relative noise, NaN on the one-seed reference rows), noise_rms, bias (NaN
-    where not measured) and merge (reduction)."""
+    noise (median relative noise, NaN on the one-seed reference rows), noise_rms, error
+    (median relative error against the reference bake, NaN where absent: older rows have
+    no "error"), bias (NaN where not measured) and merge (reduction)."""
     mine = sorted((r for r in rows if r["scene"] == scene and r["denoise"] == denoise),
                   key=lambda r: r["spp"])
     nan = float("nan")
@@ -93,6 +100,7 @@ def bake_noise_series(rows: list[dict], scene: str, denoise: bool) -> dict[str, 
             "bake_s": np.array([r["bake_s"] for r in mine], np.float64),
             "noise": np.array([r["noise"][0] if r["noise"] else nan for r in mine], np.float64),
             "noise_rms": np.array([r["noise"][1] if r["noise"] else nan for r in mine], np.float64),
+            "error": np.array([r["error"][0] if r.get("error") else nan for r in mine], np.float64),
             "bias": np.array([nan if r["bias"] is None else r["bias"] for r in mine], np.float64),
             "merge": np.array([r["merge"] for r in mine], np.float64)}
 

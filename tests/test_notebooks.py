@@ -1,11 +1,13 @@
 """The research notebooks run top to bottom on small data (JAXLM_NB_SIZE=small), as in CI.
 
-At full size they run by hand: `jupyter nbconvert --execute` or any Jupyter front end, with
-JAXLM_NB_SIZE unset (or =full). The notebooks are kept in git without outputs.
+At full size they run by hand (notebooks/execute.py, or any Jupyter front end with
+JAXLM_NB_SIZE unset or =full); the executed copies live in notebooks/results/. The notebooks
+are kept in git without outputs.
 """
 
 from __future__ import annotations
 
+import importlib.util
 from pathlib import Path
 
 import nbformat
@@ -13,6 +15,14 @@ import pytest
 
 NOTEBOOKS = Path(__file__).resolve().parents[1] / "notebooks"
 NAMES = ("merge_criteria.ipynb", "accuracy_vs_time.ipynb")
+
+
+def load_execute():
+    """notebooks/execute.py's execute (notebooks/ is not a package)."""
+    spec = importlib.util.spec_from_file_location("notebooks_execute", NOTEBOOKS / "execute.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module.execute
 
 
 @pytest.mark.parametrize("name", NAMES)
@@ -26,16 +36,25 @@ def test_notebook_is_stored_without_outputs(name):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", NAMES)
-def test_notebook_runs_on_small_data(name, monkeypatch):
-    from nbclient import NotebookClient
-
-    monkeypatch.setenv("JAXLM_NB_SIZE", "small")
-    nb = nbformat.read(NOTEBOOKS / name, as_version=4)
-    NotebookClient(nb, timeout=300, kernel_name="python3",
-                   resources={"metadata": {"path": str(NOTEBOOKS)}}).execute()
+def test_notebook_runs_on_small_data(name):
+    nb = load_execute()(NOTEBOOKS / name, "small", timeout=300)
+    assert nb.metadata["jaxlm_run"]["size"] == "small"
     errors = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs
               if o.output_type == "error"]
     assert not errors
     # Every figure cell drew something: the notebook's point is its pictures.
     assert sum(o.output_type == "display_data" and "image/png" in o.get("data", {})
                for c in nb.cells if c.cell_type == "code" for o in c.outputs) >= 3
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_full_size_copy_ran_to_the_end(name):
+    """notebooks/results/ keeps the executed full-size copies for reading: each ran every cell."""
+    path = NOTEBOOKS / "results" / name.replace(".ipynb", ".full.ipynb")
+    if not path.is_file():
+        pytest.skip(f"{path.name} not committed yet")
+    nb = nbformat.read(path, as_version=4)
+    code = [c for c in nb.cells if c.cell_type == "code"]
+    assert nb.metadata["jaxlm_run"]["size"] == "full"
+    assert all(c.execution_count is not None for c in code)
+    assert not [o for c in code for o in c.outputs if o.output_type == "error"]

@@ -41,6 +41,13 @@ def _bake_noise_row(scene, spp, denoise, merge, noise=(0.05, 0.1), bias=1.0):
                 noise=list(noise) if noise else None, bias=bias, merge=merge, texels=100)
 
 
+def test_bake_noise_series_reads_the_optional_error_column():
+    rows = [_bake_noise_row("cornell", 16, True, 0.1),
+            dict(_bake_noise_row("cornell", 64, True, 0.2), error=[0.02, 0.05])]
+    assert np.isnan(T.bake_noise_series(rows, "cornell", True)["error"][0])
+    assert T.bake_noise_series(rows, "cornell", True)["error"][1] == 0.02
+
+
 def test_bake_noise_rows_come_per_scene_from_the_newest_file(tmp_path):
     import json
     import os

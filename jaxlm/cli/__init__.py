@@ -20,13 +20,14 @@ from jaxlm.errors import JaxlmError
 SUBCOMMANDS = ("bake", "merge", "optimize", "verify", "render", "report")
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The parser of every subcommand, or of `only` (importing only its module)."""
     parser = argparse.ArgumentParser(
         prog="jaxlm",
         description="Bake lightmaps, merge similar texels and pack them into BC6H/BC7 textures.",
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
-    for name in SUBCOMMANDS:
+    for name in SUBCOMMANDS if only is None else (only,):
         importlib.import_module(f"jaxlm.cli.{name}").register(sub)
     return parser
 
@@ -43,7 +44,10 @@ def _one_jax_device_per_core() -> None:
 
 def main(argv: list[str] | None = None) -> int:
     _one_jax_device_per_core()
-    args = build_parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else argv
+    # Import only the subcommand that runs: some modules use JAX at import, and
+    # `jaxlm merge --coordinator` must start jax.distributed before anything uses JAX.
+    args = build_parser(argv[0] if argv and argv[0] in SUBCOMMANDS else None).parse_args(argv)
     try:
         return int(args.func(args) or 0)
     except JaxlmError as e:

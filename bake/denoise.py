@@ -55,11 +55,13 @@ from jaxlm.io import CHANNELS, CONFIGS
 COLOUR_CHANNELS = np.array([c for c, name in enumerate(CHANNELS) if ".dir." not in name])
 FILL_SIGMA = 2.0    # Gaussian of the dilation, in texels
 FILL_RADIUS = 6     # its truncation
-# The edge-aware smoothing after OIDN (`smooth_charts`); chosen on a monastery crop against a
-# 4096-sample bake (benchmarks/bake_noise.py)
-SMOOTH_LEVELS = 5        # a-trous levels: steps 1, 2, 4, .. texels, a reach of 2 (2^L - 1)
-SMOOTH_SIGMA = 0.2       # range stop: relative luminance difference of a map, per level ...
-SMOOTH_DECAY = 0.7       # ... times this at each level
+# The edge-aware smoothing after OIDN (`smooth_charts`), chosen on a 21k-texel monastery crop
+# against its 4096-sample bake: at 64 samples it triples the merge reduction (11% -> 31%) and
+# lowers the median error against that bake (1.22% -> 1.07%); wider or more lenient settings
+# merge more but err more (sigma 0.3: 40%, 1.5%)
+SMOOTH_LEVELS = 4        # a-trous levels: steps 1, 2, 4, 8 texels, a reach of 2 (2^L - 1) = 30
+SMOOTH_SIGMA = 0.1       # range stop: relative luminance difference of a map, per level ...
+SMOOTH_DECAY = 0.5       # ... times this at each level
 SMOOTH_NORMAL_POWER = 64.0   # normal stop: weight (n_i . n_j)^power
 _B3 = np.array([1 / 16, 1 / 4, 3 / 8, 1 / 4, 1 / 16])   # the a-trous B3-spline taps
 

@@ -2,13 +2,8 @@
 
 from __future__ import annotations
 
-import json
-
-import numpy as np
-
-from jaxlm.io import load_baked, save_npz
-from jaxlm.merge import DEFAULT_ABS_TOL, DEFAULT_EPS, DEFAULT_MAX_CLUSTER_SIZE, METHODS, merge
-from jaxlm.merge.criterion import check_params
+from jaxlm.merge import DEFAULT_ABS_TOL, DEFAULT_EPS, DEFAULT_MAX_CLUSTER_SIZE, METHODS, merge_file
+from jaxlm.merge.devices import is_writer
 
 
 def register(subparsers) -> None:
@@ -26,6 +21,15 @@ def register(subparsers) -> None:
     add_rule_options(p)
     p.add_argument("--max-cluster-size", type=int, default=DEFAULT_MAX_CLUSTER_SIZE,
                    help=f"largest kmeans++ cluster; bigger ones are split (default {DEFAULT_MAX_CLUSTER_SIZE})")
+    g = p.add_argument_group(
+        "several processes (jax.distributed)",
+        "Run the same command once per process, each with its --process-id: every process reads the "
+        "input, the clusters' work is spread over the JAX devices of all of them, process 0 writes "
+        "the output. The processes must run the same software on the same kind of CPU.")
+    g.add_argument("--coordinator", metavar="HOST:PORT",
+                   help="address of process 0's coordination service (a free port on process 0's host)")
+    g.add_argument("--num-processes", type=int, default=1, help="how many processes take part (default 1)")
+    g.add_argument("--process-id", type=int, default=0, help="this process's index, 0 .. num-processes-1 (default 0)")
     p.set_defaults(func=run)
 
 
@@ -40,14 +44,12 @@ def add_rule_options(p) -> None:
 
 
 def run(args) -> int:
-    check_params(args.eps, args.abs_tol)  # before reading a big file
-    texels = load_baked(args.baked)["texels"]
-    result = merge(texels, method=args.method, eps=args.eps, abs_tol=args.abs_tol, seed=args.seed,
-                   max_cluster_size=args.max_cluster_size, progress=True)
+    result = merge_file(args.baked, args.output, method=args.method, eps=args.eps, abs_tol=args.abs_tol,
+                        seed=args.seed, max_cluster_size=args.max_cluster_size, coordinator=args.coordinator,
+                        num_processes=args.num_processes, process_id=args.process_id, progress=True)
+    if not is_writer():
+        return 0
     stats = result.stats
-    save_npz(args.output, {"group": result.group, "merged": result.merged,
-                           "eps": np.float64(stats["eps"]), "abs_tol": np.float64(stats["abs_tol"]),
-                           "stats_json": json.dumps(stats)})
     print(f"N = {stats['N']}, M = {stats['M']}, reduction = {100 * stats['reduction']:.2f} % "
           f"({args.method}, eps = {stats['eps']}, abs_tol = {stats['abs_tol']})")
     for stage, seconds in stats["timings"].items():

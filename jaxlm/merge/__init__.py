@@ -7,10 +7,13 @@
 - "kmeans-exact": the study's fast method, kmeans++ clusters then the exact merge per
   cluster (for comparison in benchmarks/merge.py).
 Every method's output is validated against the rule (criterion.py) before it is returned.
+`merge_file(baked, output, ...)` is the `jaxlm merge` stage: read, merge, write; with a
+coordinator it runs as one of several jax.distributed processes (devices.py).
 """
 
 from __future__ import annotations
 
+import json
 import time
 from dataclasses import dataclass, field
 
@@ -18,14 +21,14 @@ import numpy as np
 from tqdm import tqdm
 
 from jaxlm.errors import JaxlmError
-from jaxlm.io import check_finite
-from jaxlm.merge import criterion, exact, fast, kmeans
+from jaxlm.io import check_finite, load_baked, save_npz
+from jaxlm.merge import criterion, devices, exact, fast, kmeans
 from jaxlm.merge.criterion import DEFAULT_ABS_TOL, DEFAULT_EPS
 
 METHODS = ("fast", "exact", "kmeans-exact")
 DEFAULT_MAX_CLUSTER_SIZE = 100_000  # the study's cluster cap
 
-__all__ = ["merge", "MergeResult", "METHODS", "DEFAULT_EPS", "DEFAULT_ABS_TOL", "DEFAULT_MAX_CLUSTER_SIZE"]
+__all__ = ["merge", "merge_file", "MergeResult", "METHODS", "DEFAULT_EPS", "DEFAULT_ABS_TOL", "DEFAULT_MAX_CLUSTER_SIZE"]
 
 
 @dataclass
@@ -111,3 +114,26 @@ def merge(texels, *, method: str = "fast", eps: float = DEFAULT_EPS, abs_tol: fl
     m = len(merged)
     stats.update(N=n, M=m, reduction=(1.0 - m / n) if n else 0.0)
     return MergeResult(group.astype(np.int32), merged.reshape(m, texels.shape[1]), stats)
+
+
+def merge_file(baked: str, output: str, *, method: str = "fast", eps: float = DEFAULT_EPS,
+               abs_tol: float = DEFAULT_ABS_TOL, seed: int = 0, max_cluster_size: int = DEFAULT_MAX_CLUSTER_SIZE,
+               coordinator: str | None = None, num_processes: int = 1, process_id: int = 0,
+               progress: bool = True) -> MergeResult:
+    """Merge the texels of a baked.npz and write merged.npz (group, merged, eps, abs_tol, stats_json).
+
+    With a coordinator HOST:PORT this process joins a jax.distributed cluster of
+    num_processes (it must not have used JAX yet): every process reads `baked` and runs
+    the same merge over the devices of all of them, and process 0 alone writes `output`
+    (atomically). Returns the result (the same in every process).
+    """
+    eps, abs_tol = criterion.check_params(eps, abs_tol)  # before reading a big file
+    devices.initialize(coordinator, num_processes, process_id)
+    result = merge(load_baked(baked)["texels"], method=method, eps=eps, abs_tol=abs_tol, seed=seed,
+                   max_cluster_size=max_cluster_size, progress=progress and devices.is_writer())
+    stats = result.stats
+    stats["processes"] = int(num_processes)
+    if devices.is_writer():
+        save_npz(output, {"group": result.group, "merged": result.merged, "eps": np.float64(stats["eps"]),
+                          "abs_tol": np.float64(stats["abs_tol"]), "stats_json": json.dumps(stats)})
+    return result

@@ -13,7 +13,8 @@ Pipeline (every stage timed in `stats`):
    kernel). Groups of one go back to the pool for the next pass, whose shifted, finer
    grid catches neighbours across a wall. Both kernels run over all buckets of all
    clusters as segments, in blocks of whole segments, n_devices blocks per call through
-   shard_map (the result does not depend on the device count).
+   shard_map over the devices of all processes (devices.py; the result does not depend on
+   the device count).
 4. Leftover singletons join an existing group whose mean shares their cell in a few more
    grids, where the rule still holds for them and every member against the updated mean.
 5. Every group is validated in float64 (criterion.repair) and any violator (float32
@@ -32,10 +33,10 @@ import time
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax.sharding import Mesh, PartitionSpec as P
+from jax.sharding import PartitionSpec as P
 from tqdm import tqdm
 
-from jaxlm.merge import criterion, grid, kmeans
+from jaxlm.merge import criterion, devices, grid, kmeans
 
 # Coarse to fine: reduction against time measured on the monastery bakes and synthetic data.
 DEFAULT_PASSES = ((32.0, 16), (16.0, 8), (8.0, 8), (32.0, 8), (16.0, 8))  # (bucket width in u, max rounds)
@@ -89,11 +90,15 @@ def _prune_local(x, seg, seed_of, is_seed, valid, *, eps, abs_tol):
 
 
 @functools.lru_cache(maxsize=None)
-def _sharded(kernel, n_args: int, n_devices: int, eps: float, abs_tol: float):
-    """kernel jitted and shard_mapped over a 1-D mesh of the first n_devices devices."""
-    mesh = Mesh(np.array(jax.devices()[:n_devices]), ("d",))
+def _sharded(kernel, n_args: int, eps: float, abs_tol: float):
+    """(kernel jitted and shard_mapped over devices.mesh(), its input sharding).
+
+    The result comes back replicated: every process (with jax.distributed) reads all of it.
+    """
+    mesh = devices.mesh()
     local = functools.partial(kernel, eps=np.float32(eps), abs_tol=np.float32(abs_tol))
-    return jax.jit(jax.shard_map(local, mesh=mesh, in_specs=(P("d"),) * n_args, out_specs=P("d")))
+    mapped = jax.shard_map(local, mesh=mesh, in_specs=(P("d"),) * n_args, out_specs=P("d"))
+    return jax.jit(mapped, out_shardings=devices.replicated(mesh)), devices.by_rows(mesh)
 
 
 def _block_bounds(seg: np.ndarray, size: int) -> np.ndarray:
@@ -131,7 +136,7 @@ def _run_blocks(kernel, n_args: int, x: np.ndarray, seg: np.ndarray, eps: float,
     longest = int(np.diff(np.r_[np.flatnonzero(is_start), n]).max())
     size = max(_MIN_LOCAL, _pow2(longest), min(CHUNK_ROWS, _pow2(-(-n // n_dev))))
     bounds = _block_bounds(seg, size)
-    kernel_fn = _sharded(kernel, n_args, n_dev, eps, abs_tol)
+    kernel_fn, rows_sharding = _sharded(kernel, n_args, eps, abs_tol)
     xb = np.zeros((n_dev * size, x.shape[1]), np.float32)
     segb = np.zeros(n_dev * size, np.int32)
     seed_of = np.zeros(n_dev * size, np.int32)
@@ -159,7 +164,7 @@ def _run_blocks(kernel, n_args: int, x: np.ndarray, seg: np.ndarray, eps: float,
             is_seed[o:o + b - a] = first
             valid[o:o + b - a] = True
         args = (xb, segb, seed_of, is_seed, valid) if n_args == 5 else (xb, seed_of, valid)
-        res = np.asarray(kernel_fn(*args))
+        res = np.asarray(kernel_fn(*(devices.put(a, rows_sharding) for a in args)))
         for d, (a, b) in enumerate(blocks):
             out[a:b] = res[d * size:d * size + b - a]
     return out

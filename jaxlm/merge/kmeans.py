@@ -15,9 +15,8 @@ import functools
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 
-from jaxlm.merge import grid
+from jaxlm.merge import devices, grid
 
 SUBSAMPLE = 1 << 16
 
@@ -74,10 +73,19 @@ def lloyd(z: jax.Array, centers: jax.Array, iters: int) -> jax.Array:
     return jax.lax.fori_loop(0, iters, step, centers)
 
 
-@functools.partial(jax.jit, static_argnames=("c", "inv_w", "offset"))
 def _assign_chunk(x, centre, centers, *, c, inv_w, offset):
     z = grid.log_transform(x, c, inv_w, offset) - centre
     return _nearest(z, centers)[0]
+
+
+@functools.lru_cache(maxsize=None)
+def _sharded_assign(c: float, inv_w: float, offset: float):
+    """(_assign_chunk jitted over devices.mesh() with rows split and labels replicated, the mesh)."""
+    mesh = devices.mesh()
+    fn = jax.jit(functools.partial(_assign_chunk, c=c, inv_w=inv_w, offset=offset),
+                 in_shardings=(devices.by_rows(mesh), devices.replicated(mesh), devices.replicated(mesh)),
+                 out_shardings=devices.replicated(mesh))
+    return fn, mesh
 
 
 def fit(texels: np.ndarray, k: int, *, eps: float, abs_tol: float, seed: int, iters: int = 10):
@@ -94,25 +102,26 @@ def fit(texels: np.ndarray, k: int, *, eps: float, abs_tol: float, seed: int, it
     z = z - centre
     k = max(1, min(k, n))
     centers = lloyd(z, kmeanspp(z, jax.random.key(seed), k), iters)
-    return centre, centers
+    return np.asarray(centre), np.asarray(centers)
 
 
-def assign(texels: np.ndarray, centre, centers, *, eps: float, abs_tol: float,
+def assign(texels: np.ndarray, centre: np.ndarray, centers: np.ndarray, *, eps: float, abs_tol: float,
            chunk: int = 1 << 19) -> np.ndarray:
-    """int32 (N,) nearest-centre label of every texel, chunk by chunk, rows sharded over devices."""
-    params = feature_params(eps, abs_tol)
-    devices = jax.devices()
-    mesh = Mesh(np.array(devices), ("d",))
-    rows = NamedSharding(mesh, P("d"))
-    size = max(len(devices), min(chunk, len(texels)))
-    size += -size % len(devices)
+    """int32 (N,) nearest-centre label of every texel, chunk by chunk, rows sharded over devices
+    (those of all processes with jax.distributed; every process gets all labels)."""
+    fn, mesh = _sharded_assign(**feature_params(eps, abs_tol))
+    n_dev = mesh.size
+    centre = devices.put(np.asarray(centre), devices.replicated(mesh))
+    centers = devices.put(np.asarray(centers), devices.replicated(mesh))
+    size = max(n_dev, min(chunk, len(texels)))
+    size += -size % n_dev
     out = np.empty(len(texels), np.int32)
     for s in range(0, len(texels), size):
         x = texels[s:s + size]
         m = len(x)
         if m < size:
             x = np.concatenate([x, np.zeros((size - m, x.shape[1]), x.dtype)])
-        out[s:s + m] = np.asarray(_assign_chunk(jax.device_put(x, rows), centre, centers, **params))[:m]
+        out[s:s + m] = np.asarray(fn(devices.put(x, devices.by_rows(mesh)), centre, centers))[:m]
     return out
 
 

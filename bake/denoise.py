@@ -343,6 +343,11 @@ def denoise_lighting(lighting, samples, *, enabled: bool = True, smooth: bool = 
     if smooth:
         denoised = _smooth_stochastic(denoised, samples, chart)
         lighting.timings["denoise.smooth"] = time.perf_counter() - t0 - lighting.timings["denoise.oidn"]
+    # a texel that none of its samples' sampled light reached (under a box, inside a wall)
+    # stays black: OIDN would lend it its neighbours' light (on the Cornell box, 162 of 168
+    # such texels at 4096 samples)
+    dark = ~np.any(stochastic[:, COLOUR_CHANNELS] > 0, axis=1)
+    denoised[dark] = stochastic[dark]
     texels = combine(lighting.delta, denoised)
     lighting.timings["denoise"] = time.perf_counter() - t0
     return texels

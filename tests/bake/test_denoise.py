@@ -151,6 +151,22 @@ def test_denoise_lighting_keeps_exact_part_and_directions():
     assert "denoise" in lighting.timings
 
 
+def test_texels_no_sampled_light_reached_stay_black_inside_a_lit_chart():
+    xy, _ = atlas((8, 72, 8, 72))
+    samples = SimpleNamespace(texel_xy=xy, atlas_size=(128, 128), extra={},
+                              normal=np.tile([0.0, 0.0, 1.0], (len(xy), 1)))
+    n = len(xy)
+    colour = [c for c, name in enumerate(CHANNELS) if ".dir." not in name]
+    stochastic = np.zeros((n, 30), np.float32)
+    stochastic[:, colour] = mc_noise(np.ones(n), 0.05, seed=9, channels=len(colour))
+    hidden = (np.abs(xy[:, 0] - 40) < 4) & (np.abs(xy[:, 1] - 40) < 4)   # under a box
+    stochastic[hidden] = 0
+    for smooth in (False, True):
+        texels = dn.denoise_lighting(lighting_of(np.zeros((n, 30)), stochastic), samples,
+                                     smooth=smooth, progress=False)
+        assert np.all(texels[hidden] == 0) and np.all(texels[~hidden][:, colour] > 0)
+
+
 def test_denoise_lighting_does_not_run_when_off_or_nothing_sampled(monkeypatch):
     monkeypatch.setattr(dn.pyoidn, "denoise", lambda *a, **k: pytest.fail("OIDN ran"))
     xy, _ = atlas((8, 40, 8, 40))

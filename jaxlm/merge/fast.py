@@ -175,16 +175,17 @@ def _pow2(n: int) -> int:
     return 1 << int(max(n, 1) - 1).bit_length()
 
 
-def greedy_round(x: np.ndarray, seg: np.ndarray, eps: float, abs_tol: float) -> np.ndarray:
+def greedy_round(texels: np.ndarray, rows: np.ndarray, seg: np.ndarray, eps: float, abs_tol: float) -> np.ndarray:
     """keep bool (n,): one greedy step in every segment (bucket) at once.
 
-    x: float32 (n, C) sorted by seg int32 (n,) nondecreasing; the first row of each
-    segment is its seed. The rows within the window of their seed are the candidates,
-    which are then pruned until each group satisfies the rule against its own mean.
+    texels: float32 (N, C); rows: int64 (n,) the texels taking part, sorted by seg int32
+    (n,) nondecreasing; the first row of each segment is its seed. The rows within the
+    window of their seed are the candidates, which are then pruned until each group
+    satisfies the rule against its own mean.
     """
-    cand = np.flatnonzero(_run_blocks(_window_local, 3, x, seg, eps, abs_tol))
+    cand = np.flatnonzero(_run_blocks(_window_local, 3, texels, seg, eps, abs_tol, rows=rows))
     keep = np.zeros(len(seg), bool)
-    keep[cand] = _run_blocks(_prune_local, 5, x, seg[cand], eps, abs_tol, rows=cand)  # no x[cand] copy
+    keep[cand] = _run_blocks(_prune_local, 5, texels, seg[cand], eps, abs_tol, rows=rows[cand])
     return keep
 
 
@@ -203,7 +204,7 @@ def bucket_pass(texels: np.ndarray, rows: np.ndarray, label: np.ndarray, width: 
     order, seg = grid.bucket_order(hashes, rank)
     del hashes
     rows = rows[order]
-    x = texels[rows]  # the one full copy: bucket order, compacted in place below
+    del order
     timings["sort"] = timings.get("sort", 0.0) + time.perf_counter() - t
     t = time.perf_counter()
     empty = np.zeros(0, np.int64)
@@ -211,7 +212,7 @@ def bucket_pass(texels: np.ndarray, rows: np.ndarray, label: np.ndarray, width: 
     for _ in range(rounds):
         if not len(rows):
             break
-        keep = greedy_round(x, seg, eps, abs_tol)
+        keep = greedy_round(texels, rows, seg, eps, abs_tol)
         taken = np.flatnonzero(keep)  # sorted, so each group is a run starting at its seed
         starts = np.r_[True, seg[taken][1:] != seg[taken][:-1]] if len(taken) else np.zeros(0, bool)
         gid = np.cumsum(starts) - 1
@@ -220,22 +221,10 @@ def bucket_pass(texels: np.ndarray, rows: np.ndarray, label: np.ndarray, width: 
         members.append(rows[taken[pair]])
         seeds.append(rows[taken[np.flatnonzero(starts)[gid[pair]]]])
         alive = np.flatnonzero(~keep)
-        x = _compact_rows(x, alive)
         rows, seg = rows[alive], seg[alive]
     leftover.append(rows)
     timings["rounds"] = timings.get("rounds", 0.0) + time.perf_counter() - t
     return np.concatenate(members), np.concatenate(seeds), np.concatenate(leftover)
-
-
-def _compact_rows(x: np.ndarray, keep_rows: np.ndarray, chunk: int = 1 << 16) -> np.ndarray:
-    """x[keep_rows] written in place into x's first rows (keep_rows increasing); returns that view.
-
-    Chunks in increasing order never overwrite a row still to be read (keep_rows[j] >= j).
-    """
-    for s in range(0, len(keep_rows), chunk):
-        part = keep_rows[s:s + chunk]
-        x[s:s + len(part)] = x[part]
-    return x[:len(keep_rows)]
 
 
 def attach_singletons(texels: np.ndarray, group: np.ndarray, label: np.ndarray, *, eps: float, abs_tol: float,

@@ -347,8 +347,8 @@ def denoise_cost_real(baked_path: Path, log_path: Path | None, smooth: bool) -> 
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--scenes", nargs="+", default=["cornell", "monastery"],
-                   choices=["cornell", "monastery"])
+    p.add_argument("--scenes", nargs="*", default=["cornell", "monastery"],
+                   choices=["cornell", "monastery"], help="none: only --denoise-npz's timing")
     p.add_argument("--samples", type=int, nargs="+", default=[16, 64, 256, 1024])
     p.add_argument("--ref-samples", type=int, default=4096, help="the undenoised reference bake")
     p.add_argument("--cornell-res", type=int, default=128)
@@ -380,10 +380,11 @@ def main() -> None:
         denoise_cost_real(args.denoise_npz, args.bake_log, args.smooth)
     for name in args.scenes:
         rows += run_scene(name, *scenes[name](), args)
-    print("\n" + HEADER)
-    for r in rows:
-        print(format_row(r))
-    goals(rows, args.ref_samples)
+    if rows:
+        print("\n" + HEADER)
+        for r in rows:
+            print(format_row(r))
+        goals(rows, args.ref_samples)
     if args.denoise_3500:
         denoise_cost_3500(rows, level)
     if args.json:

@@ -106,9 +106,13 @@ def fit(texels: np.ndarray, k: int, *, eps: float, abs_tol: float, seed: int, it
 
 
 def assign(texels: np.ndarray, centre: np.ndarray, centers: np.ndarray, *, eps: float, abs_tol: float,
-           chunk: int = 1 << 19) -> np.ndarray:
+           chunk: int = 1 << 17) -> np.ndarray:
     """int32 (N,) nearest-centre label of every texel, chunk by chunk, rows sharded over devices
-    (those of all processes with jax.distributed; every process gets all labels)."""
+    (those of all processes with jax.distributed; every process gets all labels).
+
+    A chunk's temporaries hold chunk x k distances: 2**17 rows keep them near 70 MB at
+    k = 134 (12 M texels), and measured faster than 2**19 on monastery_3500 (4.9 s vs 6.0 s).
+    """
     fn, mesh = _sharded_assign(**feature_params(eps, abs_tol))
     n_dev = mesh.size
     centre = devices.put(np.asarray(centre), devices.replicated(mesh))

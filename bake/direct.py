@@ -18,6 +18,8 @@ lights for dom. All in float64 per chunk.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from bake import kernels
@@ -67,7 +69,7 @@ class Accum:
 
 
 def delta_kind(emitter: Emitter) -> tuple[int, np.ndarray]:
-    """(kind, vec) of a delta emitter for bake.kernels.delta_rays."""
+    """(kind, vec) of a delta emitter for bake.kernels.toward_light."""
     if emitter.type == "directional":
         return kernels.DIRECTIONAL, -emitter.direction
     return kernels.POINT, emitter.position
@@ -76,23 +78,56 @@ def delta_kind(emitter: Emitter) -> tuple[int, np.ndarray]:
 CONFIG_STARTS = np.array([config_columns(c) for c in CONFIGS], dtype=np.int64)
 
 
-def delta_chunk(tracer: Tracer, plan: Plan, position: np.ndarray, normal: np.ndarray,
-                basis: np.ndarray) -> tuple[Accum, int]:
-    """Exact light of the plan's delta emitters on m texels; position, normal (m, 3),
-    basis (m, 3, 3), float64. Returns the Accum and the number of culled (texel, light) pairs."""
-    m = len(position)
-    acc = Accum(m)
-    eps = tracer.eps(position)
-    basis = np.ascontiguousarray(basis, dtype=np.float64)
-    culled = 0
-    for emitter in plan.delta:
-        index, origin, direction, tmax, scale, cos_n = kernels.delta_light_rays(
-            *delta_kind(emitter), position, normal, eps)
-        culled += m - len(index)
-        blocked = tracer.occluded(origin, direction.astype(np.float32), tmax, "delta")
-        kernels.shade_delta(acc.values, acc.score, basis, index, blocked, direction, scale,
-                            cos_n, emitter.colors, CONFIG_STARTS)
-    return acc, culled
+@dataclass(frozen=True)
+class DeltaLights:
+    """The plan's L delta emitters as arrays for the compiled loops (bake.kernels).
+
+    kinds: (L,) int64 DIRECTIONAL / POINT; vecs: (L, 3) float64 (unit toward the light, or
+    its position); colors: (L, C, 3) float64 per config."""
+
+    kinds: np.ndarray
+    vecs: np.ndarray
+    colors: np.ndarray
+
+    @classmethod
+    def of(cls, plan: Plan) -> "DeltaLights":
+        kinds, vecs = zip(*(delta_kind(e) for e in plan.delta)) if plan.delta else ((), ())
+        return cls(kinds=np.array(kinds, dtype=np.int64).reshape(-1),
+                   vecs=np.array(vecs, dtype=np.float64).reshape(-1, 3),
+                   colors=np.array([e.colors for e in plan.delta],
+                                   dtype=np.float64).reshape(-1, len(CONFIGS), 3))
+
+
+def shadow_rays(tracer: Tracer, lights: DeltaLights, position: np.ndarray,
+                normal: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The shadow rays of m texels toward the delta emitters (bake.kernels.chunk_delta_rays).
+
+    position, normal (m, 3): C-contiguous float64. Returns ray_of (L, m) int64 (the ray of
+    each (light, texel) pair, -1 where culled) and the r rays: origin, direction (r, 3) and
+    tmax (r,), float32, light by light."""
+    m, n_lights = len(position), len(lights.kinds)
+    ray_of = np.empty((n_lights, m), np.int64)
+    origin = np.empty((n_lights * m, 3), np.float32)
+    direction = np.empty((n_lights * m, 3), np.float32)
+    tmax = np.empty(n_lights * m, np.float32)
+    r = kernels.chunk_delta_rays(position, normal, *tracer.eps_terms, lights.kinds, lights.vecs,
+                                 ray_of, origin, direction, tmax)
+    return ray_of, origin[:r], direction[:r], tmax[:r]
+
+
+def delta_chunk(tracer: Tracer, lights: DeltaLights, position: np.ndarray, normal: np.ndarray,
+                basis: np.ndarray, out: np.ndarray) -> int:
+    """Exact light of the delta emitters on m texels, written to out (m, 30) float32.
+
+    position, normal (m, 3), basis (m, 3, 3): C-contiguous float64. One compiled loop builds
+    the chunk's shadow rays, one embreex call traces them, one compiled loop shades
+    (bake.kernels). Returns the number of culled (texel, light) pairs.
+    """
+    ray_of, origin, direction, tmax = shadow_rays(tracer, lights, position, normal)
+    blocked = tracer.occluded(origin, direction, tmax, "delta")
+    kernels.shade_delta(position, normal, basis, lights.kinds, lights.vecs, lights.colors,
+                        CONFIG_STARTS, ray_of, blocked, out)
+    return ray_of.size - len(origin)
 
 
 def _mean_direction(weight: np.ndarray, omega: np.ndarray) -> np.ndarray:

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from bake import kernels
-from bake.direct import config_columns, delta_chunk, sampled_chunk
+from bake.direct import DeltaLights, config_columns, delta_chunk, sampled_chunk
 from bake.indirect import indirect_chunk
 from bake.plan import Plan, make_plan
 from bake.trace import Tracer
@@ -119,7 +119,7 @@ def compute_lighting(scene: Scene, samples: Samples, *, progress: bool = True,
     albedo = np.asarray(scene.albedo, dtype=np.float64)
 
     def f64(x, a, b):
-        return np.asarray(x[a:b], dtype=np.float64)
+        return np.ascontiguousarray(x[a:b], dtype=np.float64)
 
     def run(name, work, size, effects):
         before = sum(tracer.rays.get(e, 0) for e in effects)
@@ -131,10 +131,11 @@ def compute_lighting(scene: Scene, samples: Samples, *, progress: bool = True,
     if plan.delta or plan.indirect:
         kernels.warm_up()
     if plan.delta:
+        lights = DeltaLights.of(plan)
+
         def delta_work(a, b):
-            acc, c = delta_chunk(tracer, plan, f64(pos, a, b), f64(nrm, a, b), f64(basis, a, b))
-            acc.write(delta[a:b])
-            return c
+            return delta_chunk(tracer, lights, f64(pos, a, b), f64(nrm, a, b), f64(basis, a, b),
+                               delta[a:b])
 
         culled["delta"] = run("delta", delta_work, DELTA_CHUNK, ["delta"])
     per_texel = max(1, PATHS_CHUNK // max(plan.samples, 1))

@@ -79,11 +79,18 @@ class Tracer:
         self.rays: dict[str, int] = defaultdict(int)
         self.trace_seconds: dict[str, float] = defaultdict(float)
 
+    @property
+    def eps_terms(self) -> tuple[float, float]:
+        """(base, per_position): eps(p) = base + per_position · max|p_xyz| (for compiled loops,
+        bake.kernels.ray_offset)."""
+        return EPS_EXTENT * self.extent, EPS_POSITION
+
     def eps(self, position: np.ndarray) -> np.ndarray:
         """(n,) float64 origin offsets for (n, 3) positions."""
         a = np.abs(position)
         largest = np.maximum(np.maximum(a[:, 0], a[:, 1]), a[:, 2])
-        return EPS_EXTENT * self.extent + EPS_POSITION * largest
+        base, per_position = self.eps_terms
+        return base + per_position * largest
 
     def offset(self, position: np.ndarray, side: np.ndarray) -> np.ndarray:
         """Ray origins (n, 3) float32: positions (n, 3) pushed by eps along unit vectors `side`."""
@@ -170,6 +177,28 @@ class Tracer:
         bar.close()
 
 
+def occlusion_rate(tracer: Tracer, origins: np.ndarray, directions: np.ndarray,
+                   tfar: np.ndarray) -> float:
+    """Occlusion rays per second of bare embreex on prepared rays: origins, directions (n, 3)
+    float32, tfar (n,) float32; in chunks of CHUNK_RAYS over `tracer`'s thread pool size, only
+    embreex running while the clock runs (after one warm-up chunk per thread)."""
+    n = len(origins)
+    chunks = [(origins[a:a + CHUNK_RAYS], directions[a:a + CHUNK_RAYS], tfar[a:a + CHUNK_RAYS])
+              for a in range(0, n, CHUNK_RAYS)]
+    scene = tracer._scene
+
+    def trace(chunk):
+        o, d, t = chunk
+        return scene.run(o, d, dists=t.copy(), query="OCCLUDED")
+
+    with ThreadPoolExecutor(tracer.threads) as pool:
+        list(pool.map(trace, chunks[: tracer.threads]))   # warm up
+        start = time.perf_counter()
+        list(pool.map(trace, chunks))
+        seconds = time.perf_counter() - start
+    return n / seconds
+
+
 def raw_occlusion_rate(tracer: Tracer, n: int = 2_000_000, seed: int = 0,
                        position: np.ndarray | None = None,
                        normal: np.ndarray | None = None) -> float:
@@ -193,19 +222,4 @@ def raw_occlusion_rate(tracer: Tracer, n: int = 2_000_000, seed: int = 0,
         flip = np.einsum("nc,nc->n", directions, nrm) < 0
         directions[flip] *= -1
         origins = tracer.offset(p, nrm)
-    directions = directions.astype(np.float32)
-    tfar = np.full(n, FAR)
-    chunks = [(origins[a:a + CHUNK_RAYS], directions[a:a + CHUNK_RAYS], tfar[a:a + CHUNK_RAYS])
-              for a in range(0, n, CHUNK_RAYS)]
-    scene = tracer._scene
-
-    def trace(chunk):
-        o, d, t = chunk
-        return scene.run(o, d, dists=t.copy(), query="OCCLUDED")
-
-    with ThreadPoolExecutor(tracer.threads) as pool:
-        list(pool.map(trace, chunks[: tracer.threads]))   # warm up
-        start = time.perf_counter()
-        list(pool.map(trace, chunks))
-        seconds = time.perf_counter() - start
-    return n / seconds
+    return occlusion_rate(tracer, origins, directions.astype(np.float32), np.full(n, FAR))

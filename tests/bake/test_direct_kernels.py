@@ -1,0 +1,71 @@
+"""bake.kernels' delta-pass loops: the same rays as the per-light loop and Tracer.offset, and
+a delta pass whose bytes do not depend on chunking, threads or black lights."""
+
+import numpy as np
+
+from bake import kernels, lighting
+from bake.lighting import compute_lighting
+from bake.trace import Tracer
+from jaxlm.io import CHANNELS
+from lighting_scenes import grid_samples, make_scene, merge, point, quad, sun
+
+
+def test_chunk_rays_match_the_per_light_rays_and_the_tracer_offsets():
+    rng = np.random.default_rng(3)
+    position = rng.uniform(-1, 1, (500, 3))
+    normal = rng.normal(size=(500, 3))
+    normal /= np.linalg.norm(normal, axis=1, keepdims=True)
+    v, f = merge(quad())
+    tracer = Tracer(v * 3, f)
+    eps = tracer.eps(position)
+    # a point light on texel 0, one just inside 2 eps of texel 1 (both culled there), a sun
+    near = position[1] + 1.5 * eps[1] * normal[1]
+    kinds = np.array([kernels.POINT, kernels.DIRECTIONAL, kernels.POINT, kernels.POINT])
+    vecs = np.array([position[0], [0.3, 0.8, -0.52], near, [0.5, 2.0, 0.1]])
+    vecs[1] /= np.linalg.norm(vecs[1])
+    m, n_lights = len(position), len(kinds)
+    ray_of = np.empty((n_lights, m), np.int64)
+    origin = np.empty((n_lights * m, 3), np.float32)
+    direction = np.empty((n_lights * m, 3), np.float32)
+    tmax = np.empty(n_lights * m, np.float32)
+    r = kernels.chunk_delta_rays(position, normal, *tracer.eps_terms, kinds, vecs, ray_of,
+                                 origin, direction, tmax)
+    assert ray_of[0, 0] == -1 and ray_of[2, 1] == -1
+    offsets = tracer.offset(position, normal)
+    start = 0
+    for j, (kind, vec) in enumerate(zip(kinds, vecs)):
+        index, o, l, t, _, _ = kernels.delta_light_rays(kind, vec, position, normal, eps)
+        rays = ray_of[j][ray_of[j] >= 0]
+        assert np.array_equal(np.flatnonzero(ray_of[j] >= 0), index)
+        assert np.array_equal(rays, np.arange(start, start + len(index)))   # light by light
+        assert origin[rays].tobytes() == o.tobytes() == offsets[index].tobytes()
+        assert direction[rays].tobytes() == l.astype(np.float32).tobytes()
+        assert tmax[rays].tobytes() == t.tobytes()
+        start += len(index)
+    assert start == r and 0 < r < n_lights * m
+
+
+def test_delta_pass_bytes_do_not_depend_on_chunking_or_threads(monkeypatch):
+    samples = grid_samples(24)
+    scene = make_scene([sun(), point(), point(position=(-0.4, 0.3, 0.7), configs=("lq",))],
+                       occluder=True)
+    reference = compute_lighting(scene, samples, progress=False).texels
+    monkeypatch.setattr(lighting, "DELTA_CHUNK", 37)
+    for threads in (1, 3):
+        again = compute_lighting(scene, samples, progress=False, threads=threads)
+        assert again.texels.tobytes() == reference.tobytes()
+        assert again.rays["delta"] + again.culled["delta"] == 3 * len(samples.position)
+
+
+def test_a_light_black_in_a_config_leaves_that_config_as_without_it():
+    samples = grid_samples(16)
+    lights = [sun(), point()]
+    lq_extra = point(position=(-0.4, 0.3, 0.7), intensity=(5.0, 1.0, 0.0), configs=("lq",))
+    with_extra = compute_lighting(make_scene(lights + [lq_extra], occluder=True), samples,
+                                  progress=False).texels
+    without = compute_lighting(make_scene(lights, occluder=True), samples,
+                               progress=False).texels
+    hq = [i for i, name in enumerate(CHANNELS) if name.startswith("hq.")]
+    lq = [i for i, name in enumerate(CHANNELS) if name.startswith("lq.")]
+    assert with_extra[:, hq].tobytes() == without[:, hq].tobytes()
+    assert not np.array_equal(with_extra[:, lq], without[:, lq])

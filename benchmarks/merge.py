@@ -3,7 +3,8 @@
     python benchmarks/merge.py [--data-dir /work/bench_data] [--repeats 3] [--skip-big]
 
 Each (data set, method) runs in its own subprocess, so that its peak resident memory
-(ru_maxrss) is its own; runs on 12 M texels take /tmp/jaxlm-heavy.lock first. Times are
+(ru_maxrss) is its own; runs on 4 M+ texels take /tmp/jaxlm-heavy.lock first. The 12 M
+goal is checked on monastery_4800 (13.3 M texels). Times are
 wall seconds: "cold" is the first call (jit compilation included), "time" the median of
 the warm repeats. "vs exact" is the reduction divided by the exact merge's on the same
 data. Methods:
@@ -32,6 +33,7 @@ import numpy as np
 
 HEAVY_LOCK = "/tmp/jaxlm-heavy.lock"
 HEAVY_N = 4_000_000
+GOAL_N, GOAL_SECONDS, GOAL_PEAK_RATIO = 12_000_000, 60.0, 4.0  # issue 3's goal for 12 M texels
 # One JAX CPU device per core, so that shard_map spreads the clusters' buckets over both.
 XLA_FLAGS = f"--xla_force_host_platform_device_count={os.cpu_count()}"
 
@@ -122,8 +124,9 @@ def main() -> None:
         if (data / "monastery_3500.npz").is_file():  # a light stand-in while the heavy lock is busy
             configs.append(("m3500[:2M]", f"{data / 'monastery_3500.npz'}@2000000", 2_000_000, ("fast",)))
     if not args.skip_big:
-        if (data / "monastery_3500.npz").is_file():
-            configs.append(("monastery_3500", str(data / "monastery_3500.npz"), 12_000_000, ("fast",)))
+        for name, n_hint in (("monastery_4800", 13_000_000), ("monastery_3500", 6_500_000)):
+            if (data / f"{name}.npz").is_file():
+                configs.append((name, str(data / f"{name}.npz"), n_hint, ("fast",)))
         configs.append(("synthetic 12M", "synthetic:12000000", 12_000_000, ("fast",)))
     header = (f"{'data':<15} {'N':>10} {'method':<13} {'M':>10} {'reduction':>9} {'vs exact':>8} "
               f"{'time s':>8} {'cold s':>8} {'peak GB':>8} {'peak/in':>8} {'viol':>5}")
@@ -144,6 +147,12 @@ def main() -> None:
                   f"{r['time']:8.2f} {r['cold']:8.2f} {r['peak_bytes'] / 1e9:8.2f} "
                   f"{r['peak_bytes'] / r['input_bytes']:8.2f} {r['violations']:>5}", flush=True)
             print(f"{'':<15} stages: {r['timings']}", flush=True)
+            if method == "fast" and r["N"] >= GOAL_N and not label.startswith("synthetic"):
+                ratio = r["peak_bytes"] / r["input_bytes"]
+                met = r["time"] <= GOAL_SECONDS and ratio <= GOAL_PEAK_RATIO and r["violations"] == 0
+                print(f"{'':<15} goal (>= 12 M texels: <= {GOAL_SECONDS:.0f} s, peak <= {GOAL_PEAK_RATIO:.0f}x input, "
+                      f"0 violations): {'met' if met else 'NOT met'} ({r['time']:.1f} s, {ratio:.2f}x, "
+                      f"{r['violations']} violations)", flush=True)
 
 
 if __name__ == "__main__":

@@ -115,18 +115,18 @@ def _block_bounds(seg: np.ndarray, size: int) -> np.ndarray:
     return np.array(bounds)
 
 
-def _run_blocks(kernel, n_args: int, x: np.ndarray, seg: np.ndarray, eps: float, abs_tol: float,
-                rows: np.ndarray | None = None) -> np.ndarray:
+def _run_blocks(kernel, n_args: int, texels: np.ndarray, rows: np.ndarray, seg: np.ndarray,
+                eps: float, abs_tol: float) -> np.ndarray:
     """bool (n,): kernel applied to blocks of whole segments, n_devices blocks per call.
 
-    x: float32 (R, C); rows: int (n,) the rows of x to process (None: all, n = R), in the
-    order of seg int32 (n,) nondecreasing; the first row of each segment is its seed.
-    Rows are gathered block by block into buffers allocated once, so no (n, C) copy is
-    made. Every call has the same shape (blocks padded to a power of two, at most
-    CHUNK_ROWS unless a segment is longer), so the kernel compiles once per size class.
-    The kernel gets (x, seg, seed_of, is_seed, valid)[:n_args] in block-local indices;
-    padding rows are invalid and in a trailing segment of their own, so whatever they hold
-    (stale rows of earlier blocks) changes no valid row's result.
+    texels: float32 (N, C); rows: int (n,) the texels to process, in the order of seg
+    int32 (n,) nondecreasing; the first row of each segment is its seed. Rows are
+    gathered block by block into buffers allocated once, so no (n, C) copy is made.
+    Every call has the same shape (blocks padded to a power of two, at most CHUNK_ROWS
+    unless a segment is longer), so the kernel compiles once per size class. The kernel
+    gets (x, seg, seed_of, is_seed, valid)[:n_args] in block-local indices; padding rows
+    are invalid and in a trailing segment of their own, so whatever they hold (stale rows
+    of earlier blocks) changes no valid row's result.
     """
     n = len(seg)
     if n == 0:
@@ -137,7 +137,7 @@ def _run_blocks(kernel, n_args: int, x: np.ndarray, seg: np.ndarray, eps: float,
     size = max(_MIN_LOCAL, _pow2(longest), min(CHUNK_ROWS, _pow2(-(-n // n_dev))))
     bounds = _block_bounds(seg, size)
     kernel_fn, rows_sharding = _sharded(kernel, n_args, eps, abs_tol)
-    xb = np.zeros((n_dev * size, x.shape[1]), np.float32)
+    xb = np.zeros((n_dev * size, texels.shape[1]), np.float32)
     segb = np.zeros(n_dev * size, np.int32)
     seed_of = np.zeros(n_dev * size, np.int32)
     is_seed = np.zeros(n_dev * size, bool)
@@ -151,10 +151,7 @@ def _run_blocks(kernel, n_args: int, x: np.ndarray, seg: np.ndarray, eps: float,
         seed_of[:] = 0
         for d, (a, b) in enumerate(blocks):
             o = d * size
-            if rows is None:
-                xb[o:o + b - a] = x[a:b]
-            else:
-                np.take(x, rows[a:b], axis=0, out=xb[o:o + b - a])
+            np.take(texels, rows[a:b], axis=0, out=xb[o:o + b - a])
             first = is_start[a:b].copy()
             first[0] = True
             local_seg = np.cumsum(first) - 1
@@ -183,9 +180,9 @@ def greedy_round(texels: np.ndarray, rows: np.ndarray, seg: np.ndarray, eps: flo
     window of their seed are the candidates, which are then pruned until each group
     satisfies the rule against its own mean.
     """
-    cand = np.flatnonzero(_run_blocks(_window_local, 3, texels, seg, eps, abs_tol, rows=rows))
+    cand = np.flatnonzero(_run_blocks(_window_local, 3, texels, rows, seg, eps, abs_tol))
     keep = np.zeros(len(seg), bool)
-    keep[cand] = _run_blocks(_prune_local, 5, texels, seg[cand], eps, abs_tol, rows=rows[cand])
+    keep[cand] = _run_blocks(_prune_local, 5, texels, rows[cand], seg[cand], eps, abs_tol)
     return keep
 
 

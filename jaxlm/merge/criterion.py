@@ -89,7 +89,8 @@ def group_means(texels: np.ndarray, group: np.ndarray, n_groups: int | None = No
     n_groups = int(group.max()) + 1 if n_groups is None and len(group) else int(n_groups or 0)
     sums, counts = _group_sums(texels, group, n_groups)
     with np.errstate(invalid="ignore", divide="ignore"):
-        return sums / counts[:, None]
+        sums /= counts[:, None]  # in place: (M, C) float64 is about the input's size when M ~ N/2
+    return sums
 
 
 @numba.njit(cache=True)

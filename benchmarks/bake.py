@@ -6,7 +6,9 @@ it prints texels, rays per effect, the direct pass's rays/s, wall time per stage
 bvh, raster incl. anti-leak, lighting, write) and peak memory; and, in the same process on the
 same machine, the raw embreex occlusion-ray rate (bake.trace.raw_occlusion_rate: random rays
 through the level; --raw-repeats runs before and as many after the bake, median), the ceiling
-of this stack. 4800^2 gives about 12 M covered texels on this level (its 31k charts leave about
+of this stack. Two more rates tell where the gap lies: raw on rays leaving the samples into their
+hemisphere, and "bake bare": the bake's own shadow rays (a sample of its chunks) traced by bare
+embreex, so direct / bake bare is the cost of the work around embreex. 4800^2 gives about 12 M covered texels on this level (its 31k charts leave about
 half of a 3500^2 atlas to padding and block rounding).
 
 Goals (issue 2 F): the direct pass traces at >= 70% of the raw embreex rate; the 12 M-texel
@@ -35,6 +37,26 @@ sys.path.insert(0, str(ROOT))
 SCENE = ROOT / "benchmarks" / "scenes" / "monastery.json"
 
 
+def bake_ray_rate(tracer, scene, samples, total_rays: int, max_rays: int = 4_000_000) -> float:
+    """Bare embreex rate (bake.trace.occlusion_rate) on the bake's own shadow rays: those of
+    every k-th delta-pass chunk (k so that about max_rays rays are replayed), each chunk's rays
+    in the bake's order; total_rays: the bake's delta rays."""
+    import numpy as np
+
+    from bake.direct import DeltaLights, shadow_rays
+    from bake.lighting import DELTA_CHUNK
+    from bake.plan import make_plan
+    from bake.trace import occlusion_rate
+
+    lights = DeltaLights.of(make_plan(scene))
+    n = len(samples.position)
+    step = max(1, -(-total_rays // max_rays)) * DELTA_CHUNK
+    rays = [shadow_rays(tracer, lights, samples.position[a:a + DELTA_CHUNK],
+                        samples.normal[a:a + DELTA_CHUNK])[1:] for a in range(0, n, step)]
+    origin, direction, tmax = (np.concatenate(parts) for parts in zip(*rays))
+    return occlusion_rate(tracer, origin, direction, tmax)
+
+
 def child(size: int, scene_path: str, threads: int | None, out: str | None, raw_repeats: int) -> dict:
     """Bake one size in this process; returns the figures as a dict."""
     from bake.bake import bake_scene, write_baked
@@ -57,6 +79,8 @@ def child(size: int, scene_path: str, threads: int | None, out: str | None, raw_
     # the same ceiling on rays like the bake's: leaving the samples into their hemisphere
     surface = [raw_occlusion_rate(tracer, seed=i, position=result.samples.position,
                                   normal=result.samples.normal) for i in range(raw_repeats)]
+    bare = [bake_ray_rate(tracer, scene, result.samples, result.rays.get("delta", 0))
+            for _ in range(raw_repeats)]
     lighting = result.lighting
     return {
         "size": size, "texels": len(result.texels), "threads": tracer.threads,
@@ -68,6 +92,7 @@ def child(size: int, scene_path: str, threads: int | None, out: str | None, raw_
                                      / max(result.trace_seconds.get("delta", 0.0), 1e-12)),
         "raw_rays_per_s": statistics.median(raw), "raw_runs": raw,
         "raw_surface_rays_per_s": statistics.median(surface), "raw_surface_runs": surface,
+        "bake_rays_bare_per_s": statistics.median(bare), "bake_rays_bare_runs": bare,
         "peak_rss_gb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2 ** 20,
     }
 
@@ -76,26 +101,32 @@ def print_table(rows: list[dict]) -> None:
     print()
     print(f"{'size':>6} {'texels':>12} {'delta rays':>12} {'antileak':>11} {'direct Mray/s':>14} "
           f"{'in-embree':>10} {'raw Mray/s':>11} {'ratio':>6} {'surf. raw':>10} {'ratio':>6} "
-          f"{'total s':>8} {'peak GB':>8}")
+          f"{'bake bare':>10} {'ratio':>6} {'total s':>8} {'peak GB':>8}")
     for r in rows:
         total = sum(r["stages"].values())
         ratio = r["direct_rays_per_s"] / r["raw_rays_per_s"] if r["raw_rays_per_s"] else 0.0
         surf = r["raw_surface_rays_per_s"]
         surf_ratio = r["direct_rays_per_s"] / surf if surf else 0.0
+        bare = r["bake_rays_bare_per_s"]
         print(f"{r['size']:>6} {r['texels']:>12,} {r['rays'].get('delta', 0):>12,} "
               f"{r['rays'].get('antileak', 0):>11,} {r['direct_rays_per_s'] / 1e6:>14.2f} "
               f"{r['direct_embree_rays_per_s'] / 1e6:>10.2f} {r['raw_rays_per_s'] / 1e6:>11.2f} {ratio:>6.0%} "
-              f"{surf / 1e6:>10.2f} {surf_ratio:>6.0%} {total:>8.1f} {r['peak_rss_gb']:>8.2f}")
+              f"{surf / 1e6:>10.2f} {surf_ratio:>6.0%} {bare / 1e6:>10.2f} "
+              f"{r['direct_rays_per_s'] / bare if bare else 0.0:>6.0%} {total:>8.1f} "
+              f"{r['peak_rss_gb']:>8.2f}")
     print("direct Mray/s: delta-pass rays per wall second of the pass; in-embree: the same rays "
           "counting only time inside embreex;\nraw: bake.trace.raw_occlusion_rate (random rays in "
           "the level's bounding box, median); ratio = direct / raw;\nsurf. raw: the same on rays "
-          "leaving random samples into their normal's hemisphere (like the bake's shadow rays).")
+          "leaving random samples into their normal's hemisphere (like the bake's shadow rays);\nbake "
+          "bare: the bake's own shadow rays (every k-th chunk, ~4 M rays) traced by bare embreex "
+          "(median), ratio = direct / bake bare.")
     print()
     for r in rows:
         print(f"{r['size']}: stages " + ", ".join(f"{k} {v:.1f} s" for k, v in r["stages"].items())
               + f"; rays " + ", ".join(f"{k} {v:,}" for k, v in r["rays"].items())
               + f"; threads {r['threads']}; raw runs "
-              + ", ".join(f"{x / 1e6:.2f}" for x in r["raw_runs"]) + " Mrays/s")
+              + ", ".join(f"{x / 1e6:.2f}" for x in r["raw_runs"]) + " Mrays/s; bake bare runs "
+              + ", ".join(f"{x / 1e6:.2f}" for x in r["bake_rays_bare_runs"]) + " Mrays/s")
     big = [r for r in rows if r["texels"] >= 10_000_000]
     print()
     for r in rows:

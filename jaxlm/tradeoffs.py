@@ -116,16 +116,14 @@ def heavy_lock():
     return load_benchmark("merge").HeavyLock()
 
 
-def merge_methods_front(spec: str, n: int, methods=MERGE_METHODS, repeats: int | dict[str, int] = 3) -> list[Point]:
+def merge_methods_front(spec: str, n: int, methods=MERGE_METHODS, repeats: int = 3) -> list[Point]:
     """benchmarks/merge.py's run_config for each method on data set `spec` (a baked.npz
-    path): reduction against the median warm wall time, each in its own subprocess.
-    repeats: runs per method (the first is the cold one; with 1 the time is that cold
-    run's), or a dict method -> runs."""
+    path): reduction against the median warm wall time, each in its own subprocess
+    (`repeats` runs, the first one cold; with 1 the time is the cold run's)."""
     bench = load_benchmark("merge")
     points = []
     for method in methods:
-        runs = repeats[method] if isinstance(repeats, dict) else repeats
-        row = bench.run_config(spec, method, runs, n, heavy_lock())
+        row = bench.run_config(spec, method, repeats, n, heavy_lock())
         if "error" in row:
             raise RuntimeError(f"benchmarks/merge.py {method} on {spec}: {row['error']}")
         points.append(Point("merge", method, row["time"], row["reduction"]))

@@ -120,12 +120,6 @@ def _round_seed(seed: int, round_: int) -> int:
     return int(np.random.SeedSequence([int(seed), int(round_)]).generate_state(1)[0] >> 1)
 
 
-def _subset(samples: Samples, idx: np.ndarray) -> Samples:
-    return Samples(position=samples.position[idx], normal=samples.normal[idx],
-                   face=samples.face[idx], basis=samples.basis[idx],
-                   texel_xy=samples.texel_xy[idx], atlas_size=samples.atlas_size)
-
-
 def compute_lighting_adaptive(scene: Scene, samples: Samples, *, noise_target: float,
                               tracer=None, progress: bool = True,
                               log: Callable[[str], None] | None = print):
@@ -145,7 +139,7 @@ def compute_lighting_adaptive(scene: Scene, samples: Samples, *, noise_target: f
 
     def estimate_round(idx, spp, round_):
         part = with_settings(scene, samples=spp, seed=_round_seed(settings.seed, round_))
-        lit = compute_lighting(part, _subset(samples, idx), progress=False, tracer=tracer)
+        lit = compute_lighting(part, samples.take(idx), progress=False, tracer=tracer)
         first.setdefault("lighting", lit)
         for key, value in lit.rays.items():
             rays[key] = rays.get(key, 0) + value

@@ -89,3 +89,9 @@ class Samples:
     texel_xy: np.ndarray
     atlas_size: tuple[int, int]
     extra: dict = field(default_factory=dict)
+
+    def take(self, idx: np.ndarray) -> Samples:
+        """The samples idx (m,) int, in that order (extra is not carried: it is per atlas)."""
+        return Samples(position=self.position[idx], normal=self.normal[idx], face=self.face[idx],
+                       basis=self.basis[idx], texel_xy=self.texel_xy[idx],
+                       atlas_size=self.atlas_size)

@@ -23,10 +23,10 @@ charts have their real size: the faces whose centroid lies in the `--crop`-metre
 square with the most triangles among those holding at most `--crop-area` m² of surface.
 The Cornell box is baked at `--cornell-res`.
 
-`--denoise-3500` also times the denoiser on the full level's 3500² atlas (6.4 M texels with
-bake/unwrap.py's packing) with synthetic noisy maps, and compares it with the lighting time of
-a 64-sample bake there, extrapolated from the crop's time per texel (a full 3500² GI bake
-takes too long for this shared 2-core machine; the extrapolation is printed as such).
+`--denoise-3500` also times the denoiser on the full level's 3500² atlas (6.6 M texels) and
+compares it with the lighting time of a 64-sample sun + sky + 1-bounce bake there, timed on a
+seeded random 1% of its texels (`--lighting-subset`; a full 3500² GI bake takes hours on this
+2-core machine; the estimate and its standard error are printed as such).
 
 `--denoise-npz BAKED.npz --bake-log LOG` re-times the denoise stage on a real bake's atlas
 (e.g. a 64-sample 3500² GI bake of the full level) and compares it with the stage times that
@@ -54,7 +54,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from bake.bake import render_mesh  # noqa: E402
-from bake.denoise import COLOUR_CHANNELS, denoise_atlas, denoise_lighting  # noqa: E402
+from bake.denoise import denoise_lighting  # noqa: E402
 from bake.lighting import Lighting, combine, compute_lighting  # noqa: E402
 from bake.plan import make_plan  # noqa: E402
 from bake.raster import cover, rasterize  # noqa: E402
@@ -282,32 +282,46 @@ def goals(rows: list[dict], ref_samples: int) -> None:
                   f"(goal <= 2%: {'met' if worst <= 0.02 else 'NOT met'})")
 
 
-def denoise_cost_3500(rows: list[dict], level) -> None:
-    """Time the denoiser on the full level's 3500² atlas; compare with the extrapolated bake.
+def denoise_cost_3500(subset: float, batches: int, smooth: bool) -> None:
+    """The denoiser's time on the full level's 3500² atlas against its 64-spp GI lighting time.
 
-    level: monastery_texels_per_unit(3500)'s result."""
-    _, unwrapped, coverage = level
-    n = len(coverage.face)
-    print(f"\nmonastery 3500²: {n:,} texels, atlas {unwrapped.atlas_size}", flush=True)
-    rng = np.random.default_rng(0)
-    # sun-lit stochastic maps are not needed for the timing: 8 distinct noisy colour maps
-    # (dom, b0, b1, b2 of hq and lq), as a GI bake with an lq-only light gives
-    maps = (np.linspace(0.5, 2.0, len(COLOUR_CHANNELS), dtype=np.float32)
-            * rng.gamma(25.0, 1 / 25.0, (n, 1)).astype(np.float32))
+    Lighting all 6.6 M texels (sun + sky + 1 bounce) takes hours on this machine, so it is timed
+    on a seeded uniform random `subset` of the texels in `batches` batches: a texel's lighting
+    cost does not depend on the other texels, and the batches' spread gives the estimate's
+    standard error. The denoiser runs on the whole real atlas (its charts and normals) with
+    noisy stand-in maps: its time depends on the atlas, not on the values."""
+    d = {"meshes": [{"path": str(MONASTERY), "albedo": [0.64, 0.64, 0.64]}], "lights": [SUN, SKY],
+         "bake": {"resolution": 3500, "bounces": 1, "samples": 64, "seed": 0}}
     t0 = time.perf_counter()
-    denoise_atlas(maps, coverage.texel_xy, unwrapped.atlas_size,
-                  unwrapped.chart[coverage.face], progress=True)
-    t_denoise = time.perf_counter() - t0
-    crop64 = next((r for r in rows if r["scene"] == "monastery" and r["spp"] == 64
-                   and not r["denoise"]), None)
-    print(f"  denoise {len(COLOUR_CHANNELS) // 3} maps at 3500²: {t_denoise:.1f} s")
-    if crop64:
-        per_texel = crop64["bake_s"] / crop64["texels"]
-        bake = per_texel * n
-        print(f"  64-spp lighting at 3500², EXTRAPOLATED from the crop "
-              f"({1e6 * per_texel:.1f} us/texel): {bake:.0f} s; denoising adds "
-              f"{100 * t_denoise / bake:.0f}% (goal <= 30%: "
-              f"{'met' if t_denoise <= 0.3 * bake else 'NOT met'})")
+    scene, tracer, samples, _ = prepare(d, ROOT)
+    n = len(samples.position)
+    print(f"\nmonastery 3500²: {n:,} texels, atlas {samples.atlas_size} "
+          f"(unwrap + rasterize {time.perf_counter() - t0:.1f} s)", flush=True)
+
+    idx = np.sort(np.random.default_rng(0).choice(n, size=max(batches, int(subset * n)),
+                                                  replace=False))
+    per_texel = []
+    for part in np.array_split(idx, batches):
+        seconds = light(scene, tracer, samples.take(part), 64, seed=0)[1]
+        per_texel.append(seconds / len(part))
+        print(f"  64-spp lighting of {len(part):,} random texels: {seconds:.1f} s "
+              f"({1e3 * per_texel[-1]:.3f} ms/texel)", flush=True)
+    per_texel = np.asarray(per_texel)
+    bake = per_texel.mean() * n
+    error = per_texel.std(ddof=1) / np.sqrt(batches) * n if batches > 1 else float("nan")
+
+    rng = np.random.default_rng(0)
+    texels = rng.gamma(25.0, 1 / 25.0, (n, len(CHANNELS))).astype(np.float32)
+    texels[:, :3] = texels[:, 15:18] = samples.normal      # dir: unit vectors
+    lighting = Lighting(texels=texels, delta=np.zeros_like(texels), stochastic=texels, rays={},
+                        culled={}, plan=None)
+    denoise_lighting(lighting, samples, smooth=smooth, progress=True)
+    t = lighting.timings
+    print(f"  denoise at 3500²: {t['denoise']:.1f} s (OIDN {t['denoise.oidn']:.1f} s, "
+          f"smoothing {t.get('denoise.smooth', 0.0):.1f} s)")
+    print(f"  64-spp lighting at 3500², from the {100 * len(idx) / n:.2f}% subset: {bake:.0f} s "
+          f"± {error:.0f} s (1 s.e.); denoising adds {100 * t['denoise'] / bake:.1f}% "
+          f"(goal <= 30%: {'met' if t['denoise'] <= 0.3 * bake else 'NOT met'})")
 
 
 def denoise_cost_real(baked_path: Path, log_path: Path | None, smooth: bool) -> None:
@@ -359,7 +373,12 @@ def main() -> None:
     p.add_argument("--ref-spp", type=int, default=4096, help="Mitsuba samples (0: skip)")
     p.add_argument("--smooth", action=argparse.BooleanOptionalAction, default=True,
                    help="the edge-aware smoothing after OIDN (bake.denoise.smooth_charts)")
-    p.add_argument("--denoise-3500", action="store_true")
+    p.add_argument("--denoise-3500", action="store_true",
+                   help="time the denoiser on the full level's 3500² atlas against its lighting")
+    p.add_argument("--lighting-subset", type=float, default=0.01,
+                   help="share of the 3500² texels whose lighting --denoise-3500 times")
+    p.add_argument("--subset-batches", type=int, default=8,
+                   help="batches of that subset (their spread gives the standard error)")
     p.add_argument("--denoise-npz", type=Path, metavar="BAKED.npz",
                    help="re-time the denoise stage on this real bake (see --bake-log)")
     p.add_argument("--bake-log", type=Path, metavar="LOG",
@@ -369,7 +388,7 @@ def main() -> None:
 
     scenes = {"cornell": lambda: cornell_gi(args.cornell_res)}
     level = None
-    if "monastery" in args.scenes or args.denoise_3500:
+    if "monastery" in args.scenes:
         t0 = time.perf_counter()
         level = monastery_texels_per_unit(3500)
         print(f"monastery: the full level's 3500² atlas has {len(level[2].face):,} texels at "
@@ -386,7 +405,7 @@ def main() -> None:
             print(format_row(r))
         goals(rows, args.ref_samples)
     if args.denoise_3500:
-        denoise_cost_3500(rows, level)
+        denoise_cost_3500(args.lighting_subset, args.subset_batches, args.smooth)
     if args.json:
         args.json.write_text(json.dumps(rows, indent=1))
 

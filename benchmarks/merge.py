@@ -3,7 +3,9 @@
     python benchmarks/merge.py [--data-dir /work/bench_data] [--repeats 3] [--skip-big]
 
 Each (data set, method) runs in its own subprocess, so that its peak resident memory
-(ru_maxrss) is its own; runs on 4 M+ texels take /tmp/jaxlm-heavy.lock first. The 12 M
+(ru_maxrss) is its own; runs on 4 M+ texels take /tmp/jaxlm-heavy.lock first. Exact and fast
+meet on monastery_900 and monastery_1600 (215k and 1.04 M texels: `jaxlm bake
+benchmarks/scenes/monastery.json --resolution R -o DATA_DIR/monastery_R.npz`); the 12 M
 goal is checked on monastery_4800 (13.3 M texels). Times are
 wall seconds: "cold" is the first call (jit compilation included), "time" the median of
 the warm repeats. "vs exact" is the reduction divided by the exact merge's on the same
@@ -117,7 +119,7 @@ def main() -> None:
     data = Path(args.data_dir)
     configs = []  # (label, spec, N hint, methods)
     if not args.big_only:
-        for name, n_hint in (("monastery_512", 230_000), ("monastery_1024", 900_000)):
+        for name, n_hint in (("monastery_900", 215_000), ("monastery_1600", 1_050_000)):
             if (data / f"{name}.npz").is_file():
                 configs.append((name, str(data / f"{name}.npz"), n_hint, ("exact", "fast", "kmeans-exact", "grid")))
         configs.append(("synthetic 1M", "synthetic:1000000", 1_000_000, ("exact", "fast", "kmeans-exact")))

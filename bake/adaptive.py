@@ -27,6 +27,7 @@ from scipy.stats import chi2
 from tqdm import tqdm
 
 from bake.plan import make_plan
+from bake.sampling import unit_or_zero
 from bake.types import Samples, Scene
 from jaxlm.errors import JaxlmError
 from jaxlm.io import CHANNELS, CONFIGS
@@ -162,9 +163,7 @@ def compute_lighting_adaptive(scene: Scene, samples: Samples, *, noise_target: f
         log(result.describe(settings.samples))
     stochastic = result.mean
     for c0 in (CHANNELS.index(f"{config}.dir.x") for config in CONFIGS):
-        d = stochastic[:, c0:c0 + 3]
-        length = np.linalg.norm(d, axis=1, keepdims=True)
-        stochastic[:, c0:c0 + 3] = np.divide(d, length, out=np.zeros_like(d), where=length > 0)
+        stochastic[:, c0:c0 + 3] = unit_or_zero(stochastic[:, c0:c0 + 3])
     for key in list(timings):
         timings[f"{key}.rays_per_s"] = traced[key] / timings[key] if timings[key] > 0 else 0.0
     delta = first["lighting"].delta

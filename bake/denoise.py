@@ -48,6 +48,7 @@ from scipy import ndimage
 from tqdm import tqdm
 
 from bake.lighting import combine
+from bake.sampling import unit_or_zero
 from jaxlm.errors import JaxlmError
 from jaxlm.io import CHANNELS, CONFIGS
 
@@ -309,9 +310,7 @@ def _smooth_stochastic(stochastic: np.ndarray, samples, chart: np.ndarray) -> np
     out = stochastic.copy()
     for k, c0 in enumerate(distinct):
         out[:, c0 + 3:c0 + 15] = smoothed[:, 12 * k:12 * k + 12]
-        d = smoothed[:, colour.shape[1] + 3 * k:colour.shape[1] + 3 * k + 3]
-        length = np.linalg.norm(d, axis=1, keepdims=True)
-        out[:, c0:c0 + 3] = np.divide(d, length, out=np.zeros_like(d), where=length > 0)
+        out[:, c0:c0 + 3] = unit_or_zero(smoothed[:, colour.shape[1] + 3 * k:colour.shape[1] + 3 * k + 3])
     for c0 in starts:
         if c0 not in distinct:
             out[:, c0:c0 + 15] = out[:, starts[0]:starts[0] + 15]

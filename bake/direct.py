@@ -24,7 +24,7 @@ import numpy as np
 
 from bake import kernels
 from bake.plan import Emitter, Plan
-from bake.sampling import RectFrame, basis_lobes, lobe_integrals, stratified
+from bake.sampling import RectFrame, basis_lobes, lobe_integrals, stratified, unit_or_zero
 from bake.trace import Tracer
 from jaxlm.io import CHANNELS, CONFIGS
 
@@ -132,9 +132,7 @@ def delta_chunk(tracer: Tracer, lights: DeltaLights, position: np.ndarray, norma
 
 def _mean_direction(weight: np.ndarray, omega: np.ndarray) -> np.ndarray:
     """(m, 3) unit Σ_s weight·omega over samples; weight (m, S), omega (m, S, 3); 0 if none."""
-    total = np.einsum("ms,msc->mc", weight, omega)
-    length = np.linalg.norm(total, axis=1, keepdims=True)
-    return np.divide(total, length, out=np.zeros_like(total), where=length > 0)
+    return unit_or_zero(np.einsum("ms,msc->mc", weight, omega))
 
 
 def rect_chunk(tracer: Tracer, plan: Plan, emitter: Emitter, stream: str, texel: np.ndarray,
@@ -211,7 +209,7 @@ def sky_chunk(tracer: Tracer, plan: Plan, texel: np.ndarray, position: np.ndarra
     # estimated (a control variate: open texels get exactly n, others 2-3x less noise)
     hidden = np.einsum("ms,msc->mc", w_n * (valid & ~visible), omega) / s
     vector = np.where((g_n > 0)[:, None], np.pi * normal - hidden, 0.0)
-    acc.add_light(plan.sky.colors, g_b, g_n, _mean_direction(np.ones((m, 1)), vector[:, None]))
+    acc.add_light(plan.sky.colors, g_b, g_n, unit_or_zero(vector))
 
 
 def sampled_chunk(tracer: Tracer, plan: Plan, texel: np.ndarray, position: np.ndarray,

@@ -24,6 +24,8 @@ from embreex import rtcore_scene as rtcs
 from embreex.mesh_construction import TriangleMesh
 from tqdm import tqdm
 
+from bake.sampling import unit_or_zero
+
 # Origin offset = EPS_EXTENT * scene extent + EPS_POSITION * max|p|: about 1 mm in a 100 m level,
 # and 64 float32 ulps of the position, far above embree's own hit-point error.
 EPS_EXTENT = 1e-5
@@ -67,9 +69,8 @@ class Tracer:
         self.extent = diagonal if diagonal > 0 else 1.0
         tri = vertices[faces]
         cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-        length = np.linalg.norm(cross, axis=1, keepdims=True)
         # (F, 3) unit geometric normals, zero for degenerate triangles (which embree never hits).
-        self.face_normal = np.divide(cross, length, out=np.zeros_like(cross), where=length > 0)
+        self.face_normal = unit_or_zero(cross)
         self._scene = rtcs.EmbreeScene()
         if self.n_faces:
             TriangleMesh(self._scene, vertices.astype(np.float32), faces.astype(np.int32))

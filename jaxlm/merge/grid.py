@@ -37,14 +37,14 @@ def transform_params(eps: float, abs_tol: float) -> tuple[float, float, float]:
     return abs_tol / eps, inv_w, offset
 
 
-def log_transform(x: jax.Array, c: float, inv_w: float, offset: float) -> jax.Array:
-    """float32 u(x), same shape as x (see the module docstring)."""
-    a = jnp.abs(x)
+def log_transform(x: jax.Array, c: float, inv_w: float, offset: float, xp=jnp) -> jax.Array:
+    """u(x), same shape and dtype as x (see the module docstring); xp=np computes it on the host."""
+    a = xp.abs(x)
     if c > 0:
-        mag = jnp.log1p(a / c) * inv_w
+        mag = xp.log1p(a / c) * inv_w
     else:
-        mag = jnp.where(a > 0, offset + jnp.log(jnp.where(a > 0, a, 1.0)) * inv_w, 0.0)
-    return jnp.sign(x) * mag
+        mag = xp.where(a > 0, offset + xp.log(xp.where(a > 0, a, 1.0)) * inv_w, 0.0)
+    return xp.sign(x) * mag
 
 
 def _fmix32(h: jax.Array) -> jax.Array:

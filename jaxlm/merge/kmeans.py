@@ -129,13 +129,6 @@ def assign(texels: np.ndarray, centre: np.ndarray, centers: np.ndarray, *, eps: 
     return out
 
 
-def _host_u(x: np.ndarray, c: float, offset: float) -> np.ndarray:
-    """float64 u(x) in natural-log units on the host (grid.log_transform's formula)."""
-    a = np.abs(x).astype(np.float64)
-    mag = np.log1p(a / c) if c > 0 else np.where(a > 0, offset + np.log(np.where(a > 0, a, 1.0)), 0.0)
-    return np.sign(x) * mag
-
-
 def cap_sizes(texels: np.ndarray, label: np.ndarray, max_size: int, *, eps: float, abs_tol: float) -> np.ndarray:
     """int32 (N,) labels where every cluster above max_size is cut into equal runs along its widest feature."""
     counts = np.bincount(label)
@@ -143,7 +136,6 @@ def cap_sizes(texels: np.ndarray, label: np.ndarray, max_size: int, *, eps: floa
     if not len(big):
         return label
     params = feature_params(eps, abs_tol)
-    c, offset = params["c"], params["offset"]
     order = np.argsort(label, kind="stable")
     starts = np.r_[0, np.cumsum(counts)]
     label = label.copy()
@@ -153,8 +145,10 @@ def cap_sizes(texels: np.ndarray, label: np.ndarray, max_size: int, *, eps: floa
         # The widest feature from an evenly spaced sample, then u of that one column only
         # (millions of rows: a full float64 feature matrix would be gigabytes).
         sample = rows[::max(1, len(rows) // SUBSAMPLE)]
-        widest = int(np.argmax(_host_u(texels[sample], c, offset).var(axis=0)))
-        rows = rows[np.argsort(_host_u(texels[rows, widest], c, offset), kind="stable")]
+        widest = int(np.argmax(grid.log_transform(texels[sample].astype(np.float64), **params, xp=np)
+                               .var(axis=0)))
+        rows = rows[np.argsort(grid.log_transform(texels[rows, widest].astype(np.float64), **params, xp=np),
+                               kind="stable")]
         pieces = -(-len(rows) // max_size)
         piece = np.arange(len(rows)) * pieces // len(rows)
         label[rows[piece > 0]] = next_label + piece[piece > 0] - 1

@@ -282,6 +282,18 @@ def goals(rows: list[dict], ref_samples: int) -> None:
                   f"(goal <= 2%: {'met' if worst <= 0.02 else 'NOT met'})")
 
 
+def time_denoiser(stochastic: np.ndarray, samples, smooth: bool, what: str) -> float:
+    """Seconds of the bake's denoise stage (bake.denoise.denoise_lighting) on stand-in sampled
+    texels (N, 30) float32 over `samples`' atlas; prints them and their parts after `what`."""
+    lighting = Lighting(texels=stochastic, delta=np.zeros_like(stochastic), stochastic=stochastic,
+                        rays={}, culled={}, plan=None)
+    denoise_lighting(lighting, samples, smooth=smooth, progress=True)
+    t = lighting.timings
+    print(f"  {what}: {t['denoise']:.1f} s (OIDN {t['denoise.oidn']:.1f} s, "
+          f"smoothing {t.get('denoise.smooth', 0.0):.1f} s)")
+    return t["denoise"]
+
+
 def denoise_cost_3500(subset: float, batches: int, smooth: bool) -> None:
     """The denoiser's time on the full level's 3500² atlas against its 64-spp GI lighting time.
 
@@ -310,18 +322,14 @@ def denoise_cost_3500(subset: float, batches: int, smooth: bool) -> None:
     bake = per_texel.mean() * n
     error = per_texel.std(ddof=1) / np.sqrt(batches) * n if batches > 1 else float("nan")
 
-    rng = np.random.default_rng(0)
-    texels = rng.gamma(25.0, 1 / 25.0, (n, len(CHANNELS))).astype(np.float32)
-    texels[:, :3] = texels[:, 15:18] = samples.normal      # dir: unit vectors
-    lighting = Lighting(texels=texels, delta=np.zeros_like(texels), stochastic=texels, rays={},
-                        culled={}, plan=None)
-    denoise_lighting(lighting, samples, smooth=smooth, progress=True)
-    t = lighting.timings
-    print(f"  denoise at 3500²: {t['denoise']:.1f} s (OIDN {t['denoise.oidn']:.1f} s, "
-          f"smoothing {t.get('denoise.smooth', 0.0):.1f} s)")
+    texels = np.random.default_rng(0).gamma(25.0, 1 / 25.0, (n, len(CHANNELS))).astype(np.float32)
+    for config in ("hq", "lq"):                             # dir: unit vectors
+        c0 = CHANNELS.index(f"{config}.dir.x")
+        texels[:, c0:c0 + 3] = samples.normal
+    seconds = time_denoiser(texels, samples, smooth, "denoise at 3500²")
     print(f"  64-spp lighting at 3500², from the {100 * len(idx) / n:.2f}% subset: {bake:.0f} s "
-          f"± {error:.0f} s (1 s.e.); denoising adds {100 * t['denoise'] / bake:.1f}% "
-          f"(goal <= 30%: {'met' if t['denoise'] <= 0.3 * bake else 'NOT met'})")
+          f"± {error:.0f} s (1 s.e.); denoising adds {100 * seconds / bake:.1f}% "
+          f"(goal <= 30%: {'met' if seconds <= 0.3 * bake else 'NOT met'})")
 
 
 def denoise_cost_real(baked_path: Path, log_path: Path | None, smooth: bool) -> None:
@@ -337,13 +345,8 @@ def denoise_cost_real(baked_path: Path, log_path: Path | None, smooth: bool) -> 
     samples = SimpleNamespace(texel_xy=z["texel_xy"], normal=z["normal"],
                               atlas_size=tuple(int(v) for v in z["atlas_size"]),
                               extra={"chart": z["chart"]})
-    lighting = Lighting(texels=texels, delta=np.zeros_like(texels), stochastic=texels, rays={},
-                        culled={}, plan=None)
     print(f"\n{baked_path.name}: {len(texels):,} texels, atlas {samples.atlas_size}", flush=True)
-    denoise_lighting(lighting, samples, smooth=smooth, progress=True)
-    t = lighting.timings
-    print(f"  denoise stage re-timed: {t['denoise']:.1f} s (OIDN {t['denoise.oidn']:.1f} s, "
-          f"smoothing {t.get('denoise.smooth', 0.0):.1f} s)")
+    seconds = time_denoiser(texels, samples, smooth, "denoise stage re-timed")
     stages = None
     if log_path is not None and log_path.exists():
         lines = [ln for ln in log_path.read_text().splitlines() if ln.startswith("stages:")]
@@ -355,8 +358,8 @@ def denoise_cost_real(baked_path: Path, log_path: Path | None, smooth: bool) -> 
     bake = sum(v for k, v in stages.items() if k not in ("denoise", "total"))
     print(f"  that bake's log: lighting {stages.get('lighting', 0):.1f} s, its own denoise stage "
           f"{stages.get('denoise', 0):.1f} s, the bake without it {bake:.1f} s")
-    print(f"  denoising (re-timed) adds {100 * t['denoise'] / bake:.0f}% to the bake "
-          f"(goal <= 30%: {'met' if t['denoise'] <= 0.3 * bake else 'NOT met'})")
+    print(f"  denoising (re-timed) adds {100 * seconds / bake:.0f}% to the bake "
+          f"(goal <= 30%: {'met' if seconds <= 0.3 * bake else 'NOT met'})")
 
 
 def main() -> None:

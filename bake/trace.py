@@ -1,8 +1,9 @@
-"""Ray queries over embreex, threaded, with ray counting.
+"""Ray queries over Embree, threaded, with ray counting.
 
-embreex traces one ray at a time with the GIL released, so the bake runs its chunks of work on a
-thread pool (`Tracer.map`): each worker builds its rays with numpy (which also releases the
-GIL on large arrays), traces them and shades them.
+Closest hits go through embreex, occlusion through bake.embree's packets of 8 on the same Embree
+library (embreex has no packet queries). Both trace with the GIL released, so the bake runs its
+chunks of work on a thread pool (`Tracer.map`): each worker builds its rays with numpy or numba
+(which also release the GIL), traces them and shades them.
 
 embreex fixes tnear at 0, so every ray leaves from an origin pushed off its surface by
 `Tracer.eps(position)`, a length relative to both the scene's extent and the position's
@@ -24,6 +25,7 @@ from embreex import rtcore_scene as rtcs
 from embreex.mesh_construction import TriangleMesh
 from tqdm import tqdm
 
+from bake.embree import EmbreeScene
 from bake.sampling import unit_or_zero
 
 # Origin offset = EPS_EXTENT * scene extent + EPS_POSITION * max|p|: about 1 mm in a 100 m level,
@@ -74,6 +76,8 @@ class Tracer:
         self._scene = rtcs.EmbreeScene()
         if self.n_faces:
             TriangleMesh(self._scene, vertices.astype(np.float32), faces.astype(np.int32))
+        # a "high" quality BVH: the monastery's direct pass ran 2-3% faster, its build took 0.1 s
+        self._packets = EmbreeScene(vertices, faces, quality="high")
         # The first run() commits the scene; do it here, before threads share it.
         self._scene.run(np.zeros((1, 3), np.float32), np.ones((1, 3), np.float32), query="OCCLUDED")
         self._lock = threading.Lock()
@@ -97,7 +101,12 @@ class Tracer:
         """Ray origins (n, 3) float32: positions (n, 3) pushed by eps along unit vectors `side`."""
         return (position + self.eps(position)[:, None] * side).astype(np.float32)
 
-    def _count(self, effect: str, n: int, seconds: float) -> None:
+    def packet(self):
+        """A new bake.embree ray packet of the scene, for a compiled loop on one thread."""
+        return self._packets.packet()
+
+    def count(self, effect: str, n: int, seconds: float) -> None:
+        """Add n rays of `effect`, traced in `seconds` on one thread, to the counters."""
         with self._lock:
             self.rays[effect] += n
             self.trace_seconds[effect] += seconds
@@ -125,17 +134,17 @@ class Tracer:
         """(n,) bool: does anything lie on each ray within (0, tmax)?
 
         origins: (n, 3) float32; directions: (n, 3) or (1, 3) float32 (one shared direction);
-        tmax: (n,) or None (unbounded). Traced on the calling thread, CHUNK_RAYS at a time.
+        tmax: (n,) or None (unbounded). Traced on the calling thread in packets of 8
+        (bake.embree).
         """
         n = len(origins)
-        hit = np.zeros(n, dtype=bool)
         if n == 0:
-            return hit
+            return np.zeros(0, dtype=bool)
         start = time.perf_counter()
-        if self.n_faces:
-            for a, b, ids in self._run(origins, directions, tmax, query="OCCLUDED"):
-                hit[a:b] = ids != -1
-        self._count(effect, n, time.perf_counter() - start)
+        hit = self._packets.occluded(np.ascontiguousarray(origins, dtype=np.float32),
+                                     np.ascontiguousarray(directions, dtype=np.float32),
+                                     self._tfar(tmax, n))
+        self.count(effect, n, time.perf_counter() - start)
         return hit
 
     def intersect(self, origins: np.ndarray, directions: np.ndarray, tmax: np.ndarray | None,
@@ -156,7 +165,7 @@ class Tracer:
                 t[a:b] = np.where(hit, out["tfar"], np.inf)
                 u[a:b] = np.where(hit, out["u"], 0)
                 v[a:b] = np.where(hit, out["v"], 0)
-        self._count(effect, n, time.perf_counter() - start)
+        self.count(effect, n, time.perf_counter() - start)
         return Hits(t, face, u, v)
 
     def map(self, fn: Callable[[T], R], items: Iterable[T], *, total: int | None = None,
@@ -179,10 +188,11 @@ class Tracer:
 
 
 def occlusion_rate(tracer: Tracer, origins: np.ndarray, directions: np.ndarray,
-                   tfar: np.ndarray) -> float:
-    """Occlusion rays per second of bare embreex on prepared rays: origins, directions (n, 3)
-    float32, tfar (n,) float32; in chunks of CHUNK_RAYS over `tracer`'s thread pool size, only
-    embreex running while the clock runs (after one warm-up chunk per thread)."""
+                   tfar: np.ndarray, *, packets: bool = False) -> float:
+    """Occlusion rays per second of bare embreex (packets: of bake.embree's packets of 8) on
+    prepared rays: origins, directions (n, 3) float32, tfar (n,) float32; in chunks of
+    CHUNK_RAYS over `tracer`'s thread pool size, only the tracer running while the clock runs
+    (after one warm-up chunk per thread)."""
     n = len(origins)
     chunks = [(origins[a:a + CHUNK_RAYS], directions[a:a + CHUNK_RAYS], tfar[a:a + CHUNK_RAYS])
               for a in range(0, n, CHUNK_RAYS)]
@@ -190,6 +200,8 @@ def occlusion_rate(tracer: Tracer, origins: np.ndarray, directions: np.ndarray,
 
     def trace(chunk):
         o, d, t = chunk
+        if packets:
+            return tracer._packets.occluded(o, d, t)
         return scene.run(o, d, dists=t.copy(), query="OCCLUDED")
 
     with ThreadPoolExecutor(tracer.threads) as pool:
@@ -202,8 +214,9 @@ def occlusion_rate(tracer: Tracer, origins: np.ndarray, directions: np.ndarray,
 
 def raw_occlusion_rate(tracer: Tracer, n: int = 2_000_000, seed: int = 0,
                        position: np.ndarray | None = None,
-                       normal: np.ndarray | None = None) -> float:
-    """Occlusion rays per second of bare embreex on `tracer`'s scene and threads: the ceiling.
+                       normal: np.ndarray | None = None, packets: bool = False) -> float:
+    """Occlusion rays per second of bare embreex on `tracer`'s scene and threads: the ceiling
+    (packets: of bake.embree's packets of 8 instead).
 
     Random unbounded rays, prepared beforehand so only embreex runs while the clock runs, in
     chunks of CHUNK_RAYS over the same thread pool size as the bake. Without `position`,
@@ -223,4 +236,5 @@ def raw_occlusion_rate(tracer: Tracer, n: int = 2_000_000, seed: int = 0,
         flip = np.einsum("nc,nc->n", directions, nrm) < 0
         directions[flip] *= -1
         origins = tracer.offset(p, nrm)
-    return occlusion_rate(tracer, origins, directions.astype(np.float32), np.full(n, FAR))
+    return occlusion_rate(tracer, origins, directions.astype(np.float32), np.full(n, FAR),
+                          packets=packets)

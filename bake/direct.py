@@ -18,6 +18,7 @@ lights for dom. All in float64 per chunk.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -98,36 +99,23 @@ class DeltaLights:
                                    dtype=np.float64).reshape(-1, len(CONFIGS), 3))
 
 
-def shadow_rays(tracer: Tracer, lights: DeltaLights, position: np.ndarray,
-                normal: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """The shadow rays of m texels toward the delta emitters (bake.kernels.chunk_delta_rays).
-
-    position, normal (m, 3): C-contiguous float64. Returns ray_of (L, m) int64 (the ray of
-    each (light, texel) pair, -1 where culled) and the r rays: origin, direction (r, 3) and
-    tmax (r,), float32, light by light."""
-    m, n_lights = len(position), len(lights.kinds)
-    ray_of = np.empty((n_lights, m), np.int64)
-    origin = np.empty((n_lights * m, 3), np.float32)
-    direction = np.empty((n_lights * m, 3), np.float32)
-    tmax = np.empty(n_lights * m, np.float32)
-    r = kernels.chunk_delta_rays(position, normal, *tracer.eps_terms, lights.kinds, lights.vecs,
-                                 ray_of, origin, direction, tmax)
-    return ray_of, origin[:r], direction[:r], tmax[:r]
-
-
 def delta_chunk(tracer: Tracer, lights: DeltaLights, position: np.ndarray, normal: np.ndarray,
-                basis: np.ndarray, out: np.ndarray) -> int:
+                basis: np.ndarray, texel_xy: np.ndarray, out: np.ndarray) -> int:
     """Exact light of the delta emitters on m texels, written to out (m, 30) float32.
 
-    position, normal (m, 3), basis (m, 3, 3): C-contiguous float64. One compiled loop builds
-    the chunk's shadow rays, one embreex call traces them, one compiled loop shades
-    (bake.kernels). Returns the number of culled (texel, light) pairs.
+    position, normal (m, 3), basis (m, 3, 3): C-contiguous float64 or float32; texel_xy (m, 2)
+    int their atlas pixels (they order the rays). One compiled loop builds and traces the chunk's
+    shadow rays in Embree packets, one shades (bake.kernels). Returns the number of culled
+    (texel, light) pairs.
     """
-    ray_of, origin, direction, tmax = shadow_rays(tracer, lights, position, normal)
-    blocked = tracer.occluded(origin, direction, tmax, "delta")
+    visible = np.empty((len(lights.kinds), len(position)), dtype=bool)
+    start = time.perf_counter()
+    traced = kernels.trace_delta(tracer.packet(), position, normal, texel_xy, *tracer.eps_terms,
+                                 lights.kinds, lights.vecs, visible)
+    tracer.count("delta", traced, time.perf_counter() - start)
     kernels.shade_delta(position, normal, basis, lights.kinds, lights.vecs, lights.colors,
-                        CONFIG_STARTS, ray_of, blocked, out)
-    return ray_of.size - len(origin)
+                        CONFIG_STARTS, visible, out)
+    return visible.size - traced
 
 
 def _mean_direction(weight: np.ndarray, omega: np.ndarray) -> np.ndarray:

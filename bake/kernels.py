@@ -1,11 +1,12 @@
 """Compiled per-ray loops of the delta-light pass (numba, nogil: they run on the tracer's threads).
 
 The delta pass spends a few flops per ray; as numpy it cost more than embree's tracing (about
-90 array passes per texel and light). Per chunk of texels, `chunk_delta_rays` builds the
-shadow rays toward every delta light in one loop (straight into embreex's float32 layout) and
+90 array passes per texel and light). Per chunk of texels, `trace_delta` builds the shadow rays
+toward every delta light and traces them in Embree packets of 8 (bake.embree) in one loop, and
 `shade_delta` turns their visibility into the 30 float32 channels in another, recomputing each
-light's direction rather than storing it; both in float64, in a fixed order (same bytes for
-any chunking or thread count). `delta_rays` is the one-light form (next-event estimation).
+light's direction rather than storing it; both in float64 from the float32 samples, in a fixed
+order (same bytes for any thread count). `delta_rays` is the one-light form, as arrays (next-event
+estimation).
 """
 
 from __future__ import annotations
@@ -14,6 +15,8 @@ import math
 
 import numba
 import numpy as np
+
+from bake import embree
 
 FAR = 1e37
 DIRECTIONAL, POINT = 0, 1
@@ -57,65 +60,125 @@ def delta_rays(position, normal, eps, kind, vec, index, origin, direction, tmax,
     """
     r = 0
     for i in range(position.shape[0]):
-        e = eps[i]
-        lx, ly, lz, s, d = toward_light(kind, vec[0], vec[1], vec[2], position[i, 0],
-                                        position[i, 1], position[i, 2])
-        if kind == POINT and d <= 2.0 * e:
-            continue
-        c = lx * normal[i, 0] + ly * normal[i, 1] + lz * normal[i, 2]
-        if not c > 0.0:
+        ok, ox, oy, oz, lx, ly, lz, t, s, c = shadow_ray(
+            kind, vec[0], vec[1], vec[2], position[i, 0], position[i, 1], position[i, 2],
+            normal[i, 0], normal[i, 1], normal[i, 2], eps[i])
+        if not ok:
             continue
         index[r] = i
-        for a in range(3):
-            origin[r, a] = position[i, a] + e * normal[i, a]
+        origin[r, 0], origin[r, 1], origin[r, 2] = ox, oy, oz
         direction[r, 0], direction[r, 1], direction[r, 2] = lx, ly, lz
-        tmax[r] = FAR if kind == DIRECTIONAL else d - 2.0 * e
+        tmax[r] = t
         scale[r] = s
         cos_n[r] = c
         r += 1
     return r
 
 
-@numba.njit(nogil=True, cache=True, error_model="numpy")
-def chunk_delta_rays(position, normal, eps_base, eps_per_position, kinds, vecs, ray_of, origin,
-                     direction, tmax):
-    """The shadow rays of m texels toward every delta light; returns their count r.
+@numba.njit(nogil=True, cache=True, inline="always", error_model="numpy")
+def shadow_ray(kind, vx, vy, vz, x, y, z, nx, ny, nz, e):
+    """(ok, ox, oy, oz, lx, ly, lz, tmax, s, cos_n): the shadow ray from point (x, y, z) with
+    normal n and origin offset e toward a delta light (kind, v as in `toward_light`). ok is
+    False when cos_n = n·l <= 0 or, for a point light, d <= 2 e (closer, l is undefined and the
+    point gets nothing). The origin is the point + e n; tmax is d - 2 e, or FAR; s as in
+    `toward_light`."""
+    lx, ly, lz, s, d = toward_light(kind, vx, vy, vz, x, y, z)
+    cos_n = lx * nx + ly * ny + lz * nz
+    ok = not (kind == POINT and d <= 2.0 * e) and cos_n > 0.0
+    tmax = FAR if kind == DIRECTIONAL else d - 2.0 * e
+    return ok, x + e * nx, y + e * ny, z + e * nz, lx, ly, lz, tmax, s, cos_n
 
-    position, normal (m, 3) float64; eps_base, eps_per_position: the `ray_offset` terms;
-    kinds (L,) int64, vecs (L, 3) float64: the lights (as in `toward_light`). Texel i gets a
-    ray toward light j when n·l > 0 and, for a point light, d > 2 eps (closer, l is undefined
-    and the pair gets nothing). Outputs: ray_of (L, m) int64, the ray of each (light, texel)
-    pair or -1; first r rows of origin (L·m, 3) float32 (position + eps n), direction
-    (L·m, 3) float32 (l), tmax (L·m,) float32 (d - 2 eps, or FAR). Rays run light by light.
+
+TILE = 8   # atlas texels per side of the tiles that order the shadow rays
+
+
+@numba.njit(nogil=True, cache=True)
+def tile_order(texel_xy):
+    """(m,) int64: the texels (m, 2) int (x, y) by TILE x TILE atlas tile, row by row within a
+    tile (a stable counting sort; texels sorted by row stay so within their tile)."""
+    m = texel_xy.shape[0]
+    order = np.empty(m, np.int64)
+    if m == 0:
+        return order
+    y0, y1, x1 = texel_xy[0, 1], texel_xy[0, 1], 0
+    for i in range(m):
+        y0, y1, x1 = min(y0, texel_xy[i, 1]), max(y1, texel_xy[i, 1]), max(x1, texel_xy[i, 0])
+    columns = x1 // TILE + 1
+    key = np.empty(m, np.int64)
+    starts = np.zeros((y1 // TILE - y0 // TILE + 1) * columns + 1, np.int64)
+    for i in range(m):
+        key[i] = (texel_xy[i, 1] // TILE - y0 // TILE) * columns + texel_xy[i, 0] // TILE
+        starts[key[i] + 1] += 1
+    for k in range(1, len(starts)):
+        starts[k] += starts[k - 1]
+    for i in range(m):
+        order[starts[key[i]]] = i
+        starts[key[i]] += 1
+    return order
+
+
+@numba.njit(nogil=True, cache=True, error_model="numpy")
+def trace_delta(packet, position, normal, texel_xy, eps_base, eps_per_position, kinds, vecs,
+                visible):
+    """Trace the shadow rays of m texels toward every delta light; returns how many were traced.
+
+    packet: a bake.embree packet of the scene; position, normal (m, 3) float32 or float64;
+    texel_xy (m, 2) int atlas pixels; eps_base, eps_per_position: the `ray_offset` terms;
+    kinds (L,) int64, vecs (L, 3) float64: the lights (as in `toward_light`). visible (L, m)
+    bool out: the pair's ray was traced and reached the light. Rays run light by light in
+    `tile_order`, 8 rays to a packet: on the monastery, atlas tiles traced 1.17x faster than
+    atlas rows (nearby rays keep the same BVH nodes in cache).
     """
-    r = 0
+    order = tile_order(texel_xy)
+    lane_texel = np.empty(embree.WIDTH, np.int64)
+    traced = 0
     for j in range(kinds.shape[0]):
         kind, vx, vy, vz = kinds[j], vecs[j, 0], vecs[j, 1], vecs[j, 2]
-        for i in range(position.shape[0]):
-            x, y, z = position[i, 0], position[i, 1], position[i, 2]
+        lanes = 0
+        for i in order:
+            visible[j, i] = False
+            x, y, z = (np.float64(position[i, 0]), np.float64(position[i, 1]),
+                       np.float64(position[i, 2]))
             e = ray_offset(x, y, z, eps_base, eps_per_position)
-            lx, ly, lz, s, d = toward_light(kind, vx, vy, vz, x, y, z)
-            ray_of[j, i] = -1
-            if kind == POINT and d <= 2.0 * e:
+            ok, ox, oy, oz, lx, ly, lz, tmax, _, _ = shadow_ray(
+                kind, vx, vy, vz, x, y, z, np.float64(normal[i, 0]), np.float64(normal[i, 1]),
+                np.float64(normal[i, 2]), e)
+            if not ok:
                 continue
-            if not lx * normal[i, 0] + ly * normal[i, 1] + lz * normal[i, 2] > 0.0:
-                continue
-            ray_of[j, i] = r
-            origin[r, 0] = x + e * normal[i, 0]
-            origin[r, 1] = y + e * normal[i, 1]
-            origin[r, 2] = z + e * normal[i, 2]
-            direction[r, 0], direction[r, 1], direction[r, 2] = lx, ly, lz
-            tmax[r] = FAR if kind == DIRECTIONAL else d - 2.0 * e
-            r += 1
-    return r
+            embree.packet_set(packet, lanes, ox, oy, oz, lx, ly, lz, tmax)
+            lane_texel[lanes] = i
+            lanes += 1
+            if lanes == embree.WIDTH:
+                _trace_lanes(packet, lanes, lane_texel, visible[j])
+                traced += lanes
+                lanes = 0
+        if lanes:
+            _trace_lanes(packet, lanes, lane_texel, visible[j])
+            traced += lanes
+    return traced
+
+
+@numba.njit(nogil=True, cache=True, inline="always")
+def _trace_lanes(packet, lanes, lane_texel, visible):
+    """Trace the packet's first `lanes` rays; visible[lane_texel[lane]] = not occluded."""
+    embree.packet_trace(packet, lanes)
+    for lane in range(lanes):
+        visible[lane_texel[lane]] = not embree.packet_occluded(packet, lane)
+
+
+@numba.njit(nogil=True, cache=True, inline="always")
+def _dot(basis, i, k, lx, ly, lz):
+    """b_k · l in float64, b_k = basis[i, k]."""
+    return (np.float64(basis[i, k, 0]) * lx + np.float64(basis[i, k, 1]) * ly
+            + np.float64(basis[i, k, 2]) * lz)
 
 
 @numba.njit(nogil=True, cache=True, error_model="numpy")
-def shade_delta(position, normal, basis, kinds, vecs, colors, starts, ray_of, blocked, out):
+def shade_delta(position, normal, basis, kinds, vecs, colors, starts, visible, out):
     """The delta lights' channels of m texels, from their shadow rays.
 
-    position, normal (m, 3), basis (m, 3, 3) float64; kinds, vecs, ray_of as in
-    `chunk_delta_rays`; blocked (r,) bool per ray; colors (L, C, 3) per light and config;
+    position, normal (m, 3), basis (m, 3, 3) float32 or float64; kinds, vecs, visible (L, m) as
+    in `trace_delta`; colors (L, C, 3) per light and config;
     starts (C,) int64 first channel of each config (dir.x; then dom, b0..b2); out (m, 30)
     float32, every channel written. Per texel, in float64, lights in order: b_k +=
     s·max(0, b_k·l)·colour for each unblocked ray; dom, dir from the light of largest
@@ -133,15 +196,17 @@ def shade_delta(position, normal, basis, kinds, vecs, colors, starts, ray_of, bl
         values[:] = 0.0
         score[:] = 0.0
         for j in range(n_lights):
-            r = ray_of[j, i]
-            if r < 0 or blocked[r]:
+            if not visible[j, i]:
                 continue
             lx, ly, lz, s, d = toward_light(kinds[j], vecs[j, 0], vecs[j, 1], vecs[j, 2],
-                                            position[i, 0], position[i, 1], position[i, 2])
-            g_n = s * (lx * normal[i, 0] + ly * normal[i, 1] + lz * normal[i, 2])
-            g0 = s * max(0.0, basis[i, 0, 0] * lx + basis[i, 0, 1] * ly + basis[i, 0, 2] * lz)
-            g1 = s * max(0.0, basis[i, 1, 0] * lx + basis[i, 1, 1] * ly + basis[i, 1, 2] * lz)
-            g2 = s * max(0.0, basis[i, 2, 0] * lx + basis[i, 2, 1] * ly + basis[i, 2, 2] * lz)
+                                            np.float64(position[i, 0]),
+                                            np.float64(position[i, 1]),
+                                            np.float64(position[i, 2]))
+            g_n = s * (lx * np.float64(normal[i, 0]) + ly * np.float64(normal[i, 1])
+                       + lz * np.float64(normal[i, 2]))
+            g0 = s * max(0.0, _dot(basis, i, 0, lx, ly, lz))
+            g1 = s * max(0.0, _dot(basis, i, 1, lx, ly, lz))
+            g2 = s * max(0.0, _dot(basis, i, 2, lx, ly, lz))
             for ci in range(n_configs):
                 if not lit[j, ci]:
                     continue
@@ -178,20 +243,18 @@ def delta_light_rays(kind: int, vec: np.ndarray, position: np.ndarray, normal: n
     return index[:r], origin[:r], direction[:r], tmax[:r], scale[:r], cos_n[:r]
 
 
-def warm_up() -> None:
-    """Load (or compile, on first use) the compiled loops now, outside any timed pass."""
+def warm_up(packet) -> None:
+    """Load (or compile, on first use) the compiled loops now, outside any timed pass; packet:
+    a bake.embree packet (Tracer.packet)."""
     position = np.zeros((1, 3))
     normal = np.array([[0.0, 0.0, 1.0]])
     delta_light_rays(DIRECTIONAL, np.array([0.0, 0.0, 1.0]), position, normal, np.ones(1))
     kinds = np.array([DIRECTIONAL, POINT])
     vecs = np.array([[0.0, 0.0, 1.0], [0.0, 0.0, 1.0]])
-    ray_of = np.empty((2, 1), np.int64)
-    origin = np.empty((2, 3), np.float32)
-    direction = np.empty((2, 3), np.float32)
-    tmax = np.empty(2, np.float32)
-    r = chunk_delta_rays(position, normal, 1e-3, 1e-6, kinds, vecs, ray_of, origin, direction,
-                         tmax)
-    basis = np.zeros((1, 3, 3))
-    out = np.zeros((1, 30), np.float32)
-    shade_delta(position, normal, basis, kinds, vecs, np.ones((2, 2, 3)),
-                np.array([0, 15], np.int64), ray_of, np.zeros(r, bool), out)
+    visible = np.empty((2, 1), bool)
+    samples = (position.astype(np.float32), normal.astype(np.float32),
+               np.zeros((1, 3, 3), np.float32))
+    trace_delta(packet, samples[0], samples[1], np.zeros((1, 2), np.int32), 1e-3, 1e-6, kinds,
+                vecs, visible)
+    shade_delta(*samples, kinds, vecs, np.ones((2, 2, 3)), np.array([0, 15], np.int64), visible,
+                np.zeros((1, 30), np.float32))

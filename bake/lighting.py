@@ -28,7 +28,7 @@ from bake.trace import Tracer
 from bake.types import Samples, Scene
 from jaxlm.io import CONFIGS, N_CHANNELS
 
-DELTA_CHUNK = 1 << 14    # texels per delta-pass work item (its float64 rows stay in cache)
+DELTA_CHUNK = 1 << 16    # texels per delta-pass work item (1 << 14 traced 3% slower)
 PATHS_CHUNK = 1 << 15    # (texel, sample) pairs per sampled / indirect work item
 EFFECT_RAYS = ("delta", "rect", "sky", "indirect.path", "indirect.nee")
 
@@ -99,6 +99,15 @@ def _run_pass(tracer: Tracer, name: str, work, n: int, size: int,
     return time.perf_counter() - start, total
 
 
+def _zeros(shape: tuple[int, int]) -> np.ndarray:
+    """np.zeros(shape, float32), its pages touched now. np.zeros maps lazily and, unlike np.empty,
+    without numpy's transparent-huge-page advice: the passes then fault in 4 KiB pages as they
+    write (0.90 s for a 6.6 M x 30 array here, against 0.09 s for empty + fill)."""
+    out = np.empty(shape, dtype=np.float32)
+    out.fill(0.0)
+    return out
+
+
 def compute_lighting(scene: Scene, samples: Samples, *, progress: bool = True,
                      threads: int | None = None, tracer: Tracer | None = None) -> Lighting:
     """Light every sample of `samples` as `scene` calls for (see bake.plan and bake.direct).
@@ -111,8 +120,9 @@ def compute_lighting(scene: Scene, samples: Samples, *, progress: bool = True,
     if tracer is None:
         tracer = Tracer(scene.vertices, scene.faces, threads=threads)
     before = dict(tracer.rays)
-    delta = np.zeros((n, N_CHANNELS), dtype=np.float32)
-    stochastic = np.zeros((n, N_CHANNELS), dtype=np.float32) if plan.stochastic else None
+    # the delta pass writes every element, in huge pages if its array comes from np.empty
+    delta = np.empty((n, N_CHANNELS), np.float32) if plan.delta else _zeros((n, N_CHANNELS))
+    stochastic = _zeros((n, N_CHANNELS)) if plan.stochastic else None
     culled: dict[str, int] = {}
     timings: dict[str, float] = {}
     pos, nrm, basis = samples.position, samples.normal, samples.basis
@@ -129,13 +139,13 @@ def compute_lighting(scene: Scene, samples: Samples, *, progress: bool = True,
         return skipped
 
     if plan.delta or plan.indirect:
-        kernels.warm_up()
+        kernels.warm_up(tracer.packet())
     if plan.delta:
         lights = DeltaLights.of(plan)
 
         def delta_work(a, b):
-            return delta_chunk(tracer, lights, f64(pos, a, b), f64(nrm, a, b), f64(basis, a, b),
-                               delta[a:b])
+            return delta_chunk(tracer, lights, pos[a:b], nrm[a:b], basis[a:b],
+                               samples.texel_xy[a:b], delta[a:b])
 
         culled["delta"] = run("delta", delta_work, DELTA_CHUNK, ["delta"])
     per_texel = max(1, PATHS_CHUNK // max(plan.samples, 1))

@@ -6,10 +6,12 @@ it prints texels, rays per effect, the direct pass's rays/s, wall time per stage
 bvh, raster incl. anti-leak, lighting, write) and peak memory; and, in the same process on the
 same machine, the raw embreex occlusion-ray rate (bake.trace.raw_occlusion_rate: random rays
 through the level; --raw-repeats runs before and as many after the bake, median), the ceiling
-of this stack. Two more rates tell where the gap lies: raw on rays leaving the samples into their
-hemisphere, and "bake bare": the bake's own shadow rays (a sample of its chunks) traced by bare
-embreex, so direct / bake bare is the cost of the work around embreex. 4800^2 gives about 12 M covered texels on this level (its 31k charts leave about
-half of a 3500^2 atlas to padding and block rounding).
+of this stack. The direct pass traces in Embree packets of 8 (bake.embree), which embreex does
+not offer, so it can pass that ceiling. Three more rates tell where time goes: "in trace", the
+pass's rays over the time inside its tracing loop (ray building and Embree); raw on rays leaving
+the samples into their hemisphere; and "bake bare": the bake's own shadow rays (a sample of its
+chunks) traced by bare embreex. 4800^2 gives about 12 M covered texels on this level (its 31k
+charts leave about half of a 3500^2 atlas to padding and block rounding).
 
 Goals (issue 2 F): the direct pass traces at >= 70% of the raw embreex rate; the 12 M-texel
 direct bake finishes in <= 3 min on 2 cores within 6 GB of peak memory.
@@ -40,10 +42,12 @@ SCENE = ROOT / "benchmarks" / "scenes" / "monastery.json"
 def bake_ray_rate(tracer, scene, samples, total_rays: int, max_rays: int = 4_000_000) -> float:
     """Bare embreex rate (bake.trace.occlusion_rate) on the bake's own shadow rays: those of
     every k-th delta-pass chunk (k so that about max_rays rays are replayed), each chunk's rays
-    in the bake's order; total_rays: the bake's delta rays."""
+    in the bake's order (light by light; bake.kernels.delta_light_rays builds the same rays as
+    the pass); total_rays: the bake's delta rays."""
     import numpy as np
 
-    from bake.direct import DeltaLights, shadow_rays
+    from bake.direct import DeltaLights
+    from bake.kernels import delta_light_rays
     from bake.lighting import DELTA_CHUNK
     from bake.plan import make_plan
     from bake.trace import occlusion_rate
@@ -51,8 +55,14 @@ def bake_ray_rate(tracer, scene, samples, total_rays: int, max_rays: int = 4_000
     lights = DeltaLights.of(make_plan(scene))
     n = len(samples.position)
     step = max(1, -(-total_rays // max_rays)) * DELTA_CHUNK
-    rays = [shadow_rays(tracer, lights, samples.position[a:a + DELTA_CHUNK],
-                        samples.normal[a:a + DELTA_CHUNK])[1:] for a in range(0, n, step)]
+    rays = []
+    for a in range(0, n, step):
+        position = samples.position[a:a + DELTA_CHUNK]
+        normal = samples.normal[a:a + DELTA_CHUNK]
+        for kind, vec in zip(lights.kinds, lights.vecs):
+            _, origin, direction, tmax, _, _ = delta_light_rays(kind, vec, position, normal,
+                                                                tracer.eps(position))
+            rays.append((origin, direction.astype(np.float32), tmax))
     origin, direction, tmax = (np.concatenate(parts) for parts in zip(*rays))
     return occlusion_rate(tracer, origin, direction, tmax)
 
@@ -76,6 +86,8 @@ def child(size: int, scene_path: str, threads: int | None, out: str | None, raw_
         write_baked(out, result)
         stages["write"] = time.perf_counter() - t0
     raw += [raw_occlusion_rate(tracer, seed=raw_repeats + i) for i in range(raw_repeats)]
+    # the same random rays in bake.embree's packets of 8 (what the direct pass traces with)
+    packets = [raw_occlusion_rate(tracer, seed=i, packets=True) for i in range(raw_repeats)]
     # the same ceiling on rays like the bake's: leaving the samples into their hemisphere
     surface = [raw_occlusion_rate(tracer, seed=i, position=result.samples.position,
                                   normal=result.samples.normal) for i in range(raw_repeats)]
@@ -87,10 +99,11 @@ def child(size: int, scene_path: str, threads: int | None, out: str | None, raw_
         "rays": result.rays, "stages": stages,
         "lighting_passes": {k: v for k, v in lighting.timings.items() if "." not in k},
         "direct_rays_per_s": lighting.timings.get("delta.rays_per_s", 0.0),
-        # the same rays' rate counting only the time inside embreex (per wall second)
-        "direct_embree_rays_per_s": (result.rays.get("delta", 0) * result.threads
+        # the same rays' rate counting only the time inside the tracing loop (per wall second)
+        "direct_trace_rays_per_s": (result.rays.get("delta", 0) * result.threads
                                      / max(result.trace_seconds.get("delta", 0.0), 1e-12)),
         "raw_rays_per_s": statistics.median(raw), "raw_runs": raw,
+        "raw_packet_rays_per_s": statistics.median(packets),
         "raw_surface_rays_per_s": statistics.median(surface), "raw_surface_runs": surface,
         "bake_rays_bare_per_s": statistics.median(bare), "bake_rays_bare_runs": bare,
         "peak_rss_gb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2 ** 20,
@@ -100,8 +113,8 @@ def child(size: int, scene_path: str, threads: int | None, out: str | None, raw_
 def print_table(rows: list[dict]) -> None:
     print()
     print(f"{'size':>6} {'texels':>12} {'delta rays':>12} {'antileak':>11} {'direct Mray/s':>14} "
-          f"{'in-embree':>10} {'raw Mray/s':>11} {'ratio':>6} {'surf. raw':>10} {'ratio':>6} "
-          f"{'bake bare':>10} {'ratio':>6} {'total s':>8} {'peak GB':>8}")
+          f"{'in trace':>10} {'raw Mray/s':>11} {'ratio':>6} {'surf. raw':>10} {'ratio':>6} "
+          f"{'bake bare':>10} {'ratio':>6} {'raw pkt8':>9} {'ratio':>6} {'total s':>8} {'peak GB':>8}")
     for r in rows:
         total = sum(r["stages"].values())
         ratio = r["direct_rays_per_s"] / r["raw_rays_per_s"] if r["raw_rays_per_s"] else 0.0
@@ -110,16 +123,19 @@ def print_table(rows: list[dict]) -> None:
         bare = r["bake_rays_bare_per_s"]
         print(f"{r['size']:>6} {r['texels']:>12,} {r['rays'].get('delta', 0):>12,} "
               f"{r['rays'].get('antileak', 0):>11,} {r['direct_rays_per_s'] / 1e6:>14.2f} "
-              f"{r['direct_embree_rays_per_s'] / 1e6:>10.2f} {r['raw_rays_per_s'] / 1e6:>11.2f} {ratio:>6.0%} "
+              f"{r['direct_trace_rays_per_s'] / 1e6:>10.2f} {r['raw_rays_per_s'] / 1e6:>11.2f} {ratio:>6.0%} "
               f"{surf / 1e6:>10.2f} {surf_ratio:>6.0%} {bare / 1e6:>10.2f} "
-              f"{r['direct_rays_per_s'] / bare if bare else 0.0:>6.0%} {total:>8.1f} "
+              f"{r['direct_rays_per_s'] / bare if bare else 0.0:>6.0%} "
+              f"{r['raw_packet_rays_per_s'] / 1e6:>9.2f} "
+              f"{r['direct_rays_per_s'] / r['raw_packet_rays_per_s']:>6.0%} {total:>8.1f} "
               f"{r['peak_rss_gb']:>8.2f}")
-    print("direct Mray/s: delta-pass rays per wall second of the pass; in-embree: the same rays "
-          "counting only time inside embreex;\nraw: bake.trace.raw_occlusion_rate (random rays in "
+    print("direct Mray/s: delta-pass rays per wall second of the pass; in trace: the same rays "
+          "counting only time inside its tracing loop (ray building + Embree packets);\nraw: bake.trace.raw_occlusion_rate (random rays in "
           "the level's bounding box, median); ratio = direct / raw;\nsurf. raw: the same on rays "
           "leaving random samples into their normal's hemisphere (like the bake's shadow rays);\nbake "
           "bare: the bake's own shadow rays (every k-th chunk, ~4 M rays) traced by bare embreex "
-          "(median), ratio = direct / bake bare.")
+          "(median), ratio = direct / bake bare;\nraw pkt8: the raw random rays in bake.embree's "
+          "packets of 8 (median), ratio = direct / raw pkt8.")
     print()
     for r in rows:
         print(f"{r['size']}: stages " + ", ".join(f"{k} {v:.1f} s" for k, v in r["stages"].items())
@@ -131,11 +147,10 @@ def print_table(rows: list[dict]) -> None:
     print()
     for r in rows:
         ratio = r["direct_rays_per_s"] / r["raw_rays_per_s"] if r["raw_rays_per_s"] else 0.0
-        surf = r["raw_surface_rays_per_s"]
-        surf_ratio = r["direct_rays_per_s"] / surf if surf else 0.0
+        packet_ratio = r["direct_rays_per_s"] / r["raw_packet_rays_per_s"]
         print(f"goal {r['size']}: direct pass at {ratio:.0%} of raw embreex (goal >= 70%): "
-              f"{'met' if ratio >= 0.7 else 'NOT met'}; at {surf_ratio:.0%} of raw embreex on "
-              f"surface rays: {'met' if surf_ratio >= 0.7 else 'NOT met'}")
+              f"{'met' if ratio >= 0.7 else 'NOT met'}; at {packet_ratio:.0%} of the same random "
+              f"rays in bake.embree packets")
     for r in big:
         total = sum(r["stages"].values())
         print(f"goal {r['size']} ({r['texels']:,} texels): total {total:.0f} s (goal <= 180 s): "

@@ -1,5 +1,6 @@
-"""bake.kernels' delta-pass loops: the same rays as the per-light loop and Tracer.offset, and
-a delta pass whose bytes do not depend on chunking, threads or black lights."""
+"""bake.kernels' delta-pass loops: the same rays and visibility as the per-light loop, Tracer.offset
+and Tracer.occluded, and a delta pass whose bytes do not depend on chunking, threads or black
+lights."""
 
 import numpy as np
 
@@ -10,7 +11,7 @@ from jaxlm.io import CHANNELS
 from lighting_scenes import grid_samples, make_scene, merge, point, quad, sun
 
 
-def test_chunk_rays_match_the_per_light_rays_and_the_tracer_offsets():
+def test_packet_rays_match_the_per_light_rays_and_the_tracer_offsets():
     rng = np.random.default_rng(3)
     position = rng.uniform(-1, 1, (500, 3))
     normal = rng.normal(size=(500, 3))
@@ -23,26 +24,22 @@ def test_chunk_rays_match_the_per_light_rays_and_the_tracer_offsets():
     kinds = np.array([kernels.POINT, kernels.DIRECTIONAL, kernels.POINT, kernels.POINT])
     vecs = np.array([position[0], [0.3, 0.8, -0.52], near, [0.5, 2.0, 0.1]])
     vecs[1] /= np.linalg.norm(vecs[1])
-    m, n_lights = len(position), len(kinds)
-    ray_of = np.empty((n_lights, m), np.int64)
-    origin = np.empty((n_lights * m, 3), np.float32)
-    direction = np.empty((n_lights * m, 3), np.float32)
-    tmax = np.empty(n_lights * m, np.float32)
-    r = kernels.chunk_delta_rays(position, normal, *tracer.eps_terms, kinds, vecs, ray_of,
-                                 origin, direction, tmax)
-    assert ray_of[0, 0] == -1 and ray_of[2, 1] == -1
+    visible = np.empty((len(kinds), len(position)), bool)
+    texel_xy = rng.integers(0, 40, (len(position), 2)).astype(np.int32)
+    traced = kernels.trace_delta(tracer.packet(), position, normal, texel_xy, *tracer.eps_terms,
+                                 kinds, vecs, visible)
+    assert not visible[0, 0] and not visible[2, 1]
     offsets = tracer.offset(position, normal)
-    start = 0
+    total = 0
     for j, (kind, vec) in enumerate(zip(kinds, vecs)):
         index, o, l, t, _, _ = kernels.delta_light_rays(kind, vec, position, normal, eps)
-        rays = ray_of[j][ray_of[j] >= 0]
-        assert np.array_equal(np.flatnonzero(ray_of[j] >= 0), index)
-        assert np.array_equal(rays, np.arange(start, start + len(index)))   # light by light
-        assert origin[rays].tobytes() == o.tobytes() == offsets[index].tobytes()
-        assert direction[rays].tobytes() == l.astype(np.float32).tobytes()
-        assert tmax[rays].tobytes() == t.tobytes()
-        start += len(index)
-    assert start == r and 0 < r < n_lights * m
+        assert o.tobytes() == offsets[index].tobytes()
+        expected = np.zeros(len(position), bool)
+        expected[index] = ~tracer.occluded(o, l.astype(np.float32), t, "test")
+        assert np.array_equal(visible[j], expected)
+        total += len(index)
+    assert traced == total and 0 < total < visible.size
+    assert 0 < visible.sum() < total          # the quad shadows some rays, not all
 
 
 def test_delta_pass_bytes_do_not_depend_on_chunking_or_threads(monkeypatch):
@@ -69,3 +66,14 @@ def test_a_light_black_in_a_config_leaves_that_config_as_without_it():
     lq = [i for i, name in enumerate(CHANNELS) if name.startswith("lq.")]
     assert with_extra[:, hq].tobytes() == without[:, hq].tobytes()
     assert not np.array_equal(with_extra[:, lq], without[:, lq])
+
+
+def test_tile_order_groups_texels_by_atlas_tile_and_keeps_row_order_within():
+    rng = np.random.default_rng(5)
+    xy = np.unique(rng.integers(0, 60, (900, 2)), axis=0)[:, ::-1].astype(np.int32)  # by row
+    order = kernels.tile_order(xy)
+    assert np.array_equal(np.sort(order), np.arange(len(xy)))
+    tile = (xy[order, 1] // kernels.TILE) * 1000 + xy[order, 0] // kernels.TILE
+    assert np.all(np.diff(tile) >= 0)
+    within = order[tile == tile[len(tile) // 2]]
+    assert len(within) > 1 and np.all(np.diff(within) > 0)

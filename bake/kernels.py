@@ -252,9 +252,8 @@ def warm_up(packet) -> None:
     kinds = np.array([DIRECTIONAL, POINT])
     vecs = np.array([[0.0, 0.0, 1.0], [0.0, 0.0, 1.0]])
     visible = np.empty((2, 1), bool)
-    samples = (position.astype(np.float32), normal.astype(np.float32),
-               np.zeros((1, 3, 3), np.float32))
-    trace_delta(packet, samples[0], samples[1], np.zeros((1, 2), np.int32), 1e-3, 1e-6, kinds,
-                vecs, visible)
-    shade_delta(*samples, kinds, vecs, np.ones((2, 2, 3)), np.array([0, 15], np.int64), visible,
-                np.zeros((1, 30), np.float32))
+    basis = np.zeros((1, 3, 3))             # float64, int32, as bake.types.Samples holds them
+    trace_delta(packet, position, normal, np.zeros((1, 2), np.int32), 1e-3, 1e-6, kinds, vecs,
+                visible)
+    shade_delta(position, normal, basis, kinds, vecs, np.ones((2, 2, 3)),
+                np.array([0, 15], np.int64), visible, np.zeros((1, 30), np.float32))

@@ -147,7 +147,9 @@ def compute_lighting(scene: Scene, samples: Samples, *, progress: bool = True,
             return delta_chunk(tracer, lights, pos[a:b], nrm[a:b], basis[a:b],
                                samples.texel_xy[a:b], delta[a:b])
 
-        culled["delta"] = run("delta", delta_work, DELTA_CHUNK, ["delta"])
+        # small atlases: at least 8 chunks per thread, so no thread idles at the end
+        size = min(DELTA_CHUNK, max(1 << 12, -(-n // (8 * tracer.threads))))
+        culled["delta"] = run("delta", delta_work, size, ["delta"])
     per_texel = max(1, PATHS_CHUNK // max(plan.samples, 1))
     if plan.sampled:
         def sampled_work(a, b):

@@ -4,9 +4,9 @@ The delta pass spends a few flops per ray; as numpy it cost more than embree's t
 90 array passes per texel and light). Per chunk of texels, `trace_delta` builds the shadow rays
 toward every delta light and traces them in Embree packets of 8 (bake.embree) in one loop, and
 `shade_delta` turns their visibility into the 30 float32 channels in another, recomputing each
-light's direction rather than storing it; both in float64 from the float32 samples, in a fixed
-order (same bytes for any thread count). `delta_rays` is the one-light form, as arrays (next-event
-estimation).
+light's direction rather than storing it; both in float64 (from float64 or float32 samples), in
+a fixed order (same bytes for any chunking or thread count). `delta_rays` is the one-light form,
+as arrays (next-event estimation).
 """
 
 from __future__ import annotations
@@ -126,8 +126,8 @@ def trace_delta(packet, position, normal, texel_xy, eps_base, eps_per_position, 
     texel_xy (m, 2) int atlas pixels; eps_base, eps_per_position: the `ray_offset` terms;
     kinds (L,) int64, vecs (L, 3) float64: the lights (as in `toward_light`). visible (L, m)
     bool out: the pair's ray was traced and reached the light. Rays run light by light in
-    `tile_order`, 8 rays to a packet: on the monastery, atlas tiles traced 1.17x faster than
-    atlas rows (nearby rays keep the same BVH nodes in cache).
+    `tile_order`, 8 rays to a packet: in a trial on the monastery at 3500², atlas tiles traced
+    1.17x faster than atlas rows (nearby rays keep the same BVH nodes in cache).
     """
     order = tile_order(texel_xy)
     lane_texel = np.empty(embree.WIDTH, np.int64)

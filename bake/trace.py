@@ -76,7 +76,7 @@ class Tracer:
         self._scene = rtcs.EmbreeScene()
         if self.n_faces:
             TriangleMesh(self._scene, vertices.astype(np.float32), faces.astype(np.int32))
-        # a "high" quality BVH: the monastery's direct pass ran 2-3% faster, its build took 0.1 s
+        # a "high" quality BVH: the monastery's direct pass ran 2-3% faster; it builds in ~0.1 s more
         self._packets = EmbreeScene(vertices, faces, quality="high")
         # The first run() commits the scene; do it here, before threads share it.
         self._scene.run(np.zeros((1, 3), np.float32), np.ones((1, 3), np.float32), query="OCCLUDED")

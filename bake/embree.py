@@ -4,8 +4,8 @@ embreex wraps only Embree's single-ray queries, one Python call per batch and on
 Embree itself also traces packets (`rtcOccluded8`), which suits the bake's coherent shadow rays:
 neighbouring texels toward the same light. This module binds the few Embree 4 calls it needs with
 ctypes, and compiled loops (numba, without the GIL) fill and trace the packets:
-`EmbreeScene.occluded` for ray arrays, and `packet_set` / `packet_trace` / `packet_occluded` for loops that build their
-rays as they go (bake.kernels.trace_delta). benchmarks/bake.py compares them with bare embreex;
+`EmbreeScene.occluded` for ray arrays, and `packet_set` / `packet_trace` / `packet_occluded` for
+loops that build their rays as they go (bake.kernels.trace_delta). benchmarks/bake.py compares them with bare embreex;
 on this AVX2 machine, packets of 4 and 16 were slower than 8 in a trial.
 
 Same semantics as embreex: tnear 0, a ray is occluded by any triangle hit within (0, tfar).

@@ -130,8 +130,9 @@ def print_table(rows: list[dict]) -> None:
               f"{r['direct_rays_per_s'] / r['raw_packet_rays_per_s']:>6.0%} {total:>8.1f} "
               f"{r['peak_rss_gb']:>8.2f}")
     print("direct Mray/s: delta-pass rays per wall second of the pass; in trace: the same rays "
-          "counting only time inside its tracing loop (ray building + Embree packets);\nraw: bake.trace.raw_occlusion_rate (random rays in "
-          "the level's bounding box, median); ratio = direct / raw;\nsurf. raw: the same on rays "
+          "counting only time inside its tracing loop (ray building + Embree packets);\nraw: "
+          "bake.trace.raw_occlusion_rate (random rays in the level's bounding box, median); "
+          "ratio = direct / raw;\nsurf. raw: the same on rays "
           "leaving random samples into their normal's hemisphere (like the bake's shadow rays);\nbake "
           "bare: the bake's own shadow rays (every k-th chunk, ~4 M rays) traced by bare embreex "
           "(median), ratio = direct / bake bare;\nraw pkt8: the raw random rays in bake.embree's "

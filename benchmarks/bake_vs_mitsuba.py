@@ -1,6 +1,6 @@
 """The baker against Mitsuba 3: median relative error of b_k per scene, config and effect.
 
-Runs the cases of tests/bake/mitsuba_cases.py (the Cornell box and a yard scene: delta lights,
+Runs the cases of jaxlm.reference.cases (the Cornell box and a yard scene: delta lights,
 area light, sky, one bounce; denoiser off) on up to --max-texels of each bake's own samples,
 with --spp-scale times the tests' reference samples per texel and effect, and prints per case and config: the worst
 median relative error over the 9 (b_k, RGB) channels against the issue's tolerance, the largest
@@ -8,8 +8,8 @@ median relative error over the 9 (b_k, RGB) channels against the issue's toleran
 The cases include the shared 125k-triangle level (monastery-delta, at 512^2, when
 ../shared/scenes is present); --denoised adds the Cornell box bake with the denoiser on.
 
-Run: flock /tmp/jaxlm-heavy.lock python benchmarks/bake_vs_mitsuba.py [--max-texels 4000]
-     [--spp-scale 2] [--skip-monastery] [--denoised]
+Run from the repository root: flock /tmp/jaxlm-heavy.lock python -m benchmarks.bake_vs_mitsuba
+     [--max-texels 4000] [--spp-scale 2] [--skip-monastery] [--denoised]
 """
 
 from __future__ import annotations
@@ -17,16 +17,10 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(ROOT / "tests" / "bake"))
-
-import mitsuba_cases  # noqa: E402
-from mitsuba_cases import CASES, DELTA_TOL, SAMPLED_TOL, evaluate, subset  # noqa: E402
+from jaxlm.reference.cases import CASES, DELTA_TOL, SAMPLED_TOL, bake_case, evaluate, subset
 
 
 def main() -> int:
@@ -49,9 +43,9 @@ def main() -> int:
     print("-" * len(header))
     for label, name, overrides in runs:
         start = time.perf_counter()
-        baked = mitsuba_cases.bake_case(name, **overrides)
+        baked = bake_case(name, **overrides)
         bake_s = time.perf_counter() - start
-        idx = subset(len(baked["texels"]), args.max_texels)
+        idx = subset(len(baked), args.max_texels)
         tol = CASES[name].tol
         spp = CASES[name].ref_spp * args.spp_scale
         for config, r in evaluate(baked, idx, spp).items():

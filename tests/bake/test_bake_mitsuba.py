@@ -1,23 +1,26 @@
 """The baker against Mitsuba 3 at the baker's own sample points (issue 2, section E).
 
 Median relative error of every b_k and RGB channel, per config: <= 1% for direct light from
-delta lights, <= 5% with sky, area light or one bounce (cases in mitsuba_cases.py). Texels
+delta lights, <= 5% with sky, area light or one bounce (cases in jaxlm.reference.cases). Texels
 where the reference is ~0 are left out of the relative errors; there the baker must be ~0 too.
 Beyond the issue's medians, the mean ratio over all texels must be within 1%: a bias of a few
 percent hides under a 5% median but not there.
 `pytest -m mitsuba -s tests/bake/test_bake_mitsuba.py` prints the error tables;
-benchmarks/bake_vs_mitsuba.py prints them for more texels.
+`python -m benchmarks.bake_vs_mitsuba` prints them for more texels.
 """
 
 import numpy as np
 import pytest
 
+from jaxlm.contracts.baked import Baked
+from jaxlm.contracts.channels import map_columns
+from jaxlm.reference import mitsuba as mitsuba_ref
+from jaxlm.reference.cases import CASES, bake_case, evaluate, subset
+
 pytestmark = pytest.mark.mitsuba
 
-mitsuba_ref = pytest.importorskip("mitsuba_ref", reason="Mitsuba 3 not importable")
-mitsuba_ref.require_mitsuba()
-
-from mitsuba_cases import CASES, bake_case, evaluate, subset  # noqa: E402
+if reason := mitsuba_ref.unavailable():
+    pytest.skip(reason, allow_module_level=True)
 
 DARK_LIT_TOL = 0.005  # fraction of the reference's dark texels where the baker is lit
 BIAS_TOL = 0.01      # |Σ baker / Σ reference - 1|: noise averages out over the texels, bias does not
@@ -28,7 +31,7 @@ def baked_cases():
     """Bake each case at most once per module run."""
     cache: dict = {}
 
-    def get(name: str) -> dict:
+    def get(name: str) -> Baked:
         if name not in cache:
             cache[name] = bake_case(name)
         return cache[name]
@@ -44,9 +47,9 @@ def test_basis_irradiance_matches_mitsuba(baked_cases, name):
         pytest.skip(f"{requires} not present")
     baked = baked_cases(name)
     case = CASES[name]
-    idx = subset(len(baked["texels"]), case.max_texels)
+    idx = subset(len(baked), case.max_texels)
     for config, r in evaluate(baked, idx, case.ref_spp).items():
-        print(r.comparison.table(f"{name} {config} ({len(idx)} of {len(baked['texels'])} texels)"))
+        print(r.comparison.table(f"{name} {config} ({len(idx)} of {len(baked)} texels)"))
         if not np.any(r.reference > 0):           # a config with no light (cornell-delta hq)
             assert not np.any(r.baker), f"{name} {config}: the reference is black, the baker is not"
             continue
@@ -63,7 +66,7 @@ def test_basis_irradiance_matches_mitsuba(baked_cases, name):
 def test_delta_bake_is_exact_per_texel(baked_cases, name):
     """Delta lights have no noise on either side: nearly every value agrees to 1e-3."""
     baked = baked_cases(name)
-    idx = subset(len(baked["texels"]), CASES[name].max_texels)
+    idx = subset(len(baked), CASES[name].max_texels)
     for config, r in evaluate(baked, idx, spp=2).items():
         close = np.isclose(r.baker, r.reference, rtol=1e-3, atol=1e-5 * r.reference.max())
         assert close.mean() >= 0.98, f"{config}: only {close.mean():.1%} of the values agree to 1e-3"
@@ -75,11 +78,11 @@ def test_dominant_light_matches_mitsuba(baked_cases, name):
     nearly every texel agrees to 1e-3 (dom) and 1e-4 (dir), the rest are near-ties or F1's
     corner texels; dir is 0 exactly where no light reaches."""
     baked = baked_cases(name)
-    idx = subset(len(baked["texels"]), CASES[name].max_texels)
-    for c0, config in ((0, "hq"), (15, "lq")):
+    idx = subset(len(baked), CASES[name].max_texels)
+    for config in ("hq", "lq"):
         dom, direction = mitsuba_ref.reference_dominant(baked, config, idx)
-        texels = baked["texels"][idx].astype(np.float64)
-        got_dir, got_dom = texels[:, c0:c0 + 3], texels[:, c0 + 3:c0 + 6]
+        texels = baked.texels[idx].astype(np.float64)
+        got_dir, got_dom = texels[:, map_columns(config, "dir")], texels[:, map_columns(config, "dom")]
         scale = max(dom.max(), 1e-30)
         dom_ok = np.all(np.isclose(got_dom, dom, rtol=1e-3, atol=1e-5 * scale), axis=1)
         dir_ok = np.all(np.abs(got_dir - direction) <= 1e-4, axis=1)

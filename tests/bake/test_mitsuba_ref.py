@@ -2,14 +2,19 @@
 compared against something tested)."""
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
+from jaxlm.contracts.baked import Baked
+from jaxlm.contracts.channels import N_CHANNELS
+from jaxlm.reference import mitsuba as mitsuba_ref
+
 pytestmark = pytest.mark.mitsuba
 
-mitsuba_ref = pytest.importorskip("mitsuba_ref", reason="Mitsuba 3 not importable")
-mitsuba_ref.require_mitsuba()
+if reason := mitsuba_ref.unavailable():
+    pytest.skip(reason, allow_module_level=True)
 
 # Valve's RNM basis in tangent space; with the frame (x, y, z) of a z-up plane it is world space.
 RNM = np.array([[0.81649661, 0.0, 0.57735026],
@@ -26,8 +31,9 @@ def square(half: float, z: float = 0.0, flip: bool = False):
     return v, f
 
 
-def toy_baked(meshes, lights, positions, facing_down=False, bounces=0, albedo=0.5):
-    """A baked.npz-like dict: meshes [(v, f)], samples at `positions` on z-up (or z-down) planes."""
+def toy_baked(meshes, lights, positions, facing_down=False, bounces=0, albedo=0.5) -> Baked:
+    """A bake of meshes [(v, f)] with samples at `positions` on z-up (or z-down) planes; its
+    texels are zero and every sample sits on atlas pixel (0, 0) (the reference reads neither)."""
     verts, faces, offset = [], [], 0
     for v, f in meshes:
         verts.append(v)
@@ -35,15 +41,17 @@ def toy_baked(meshes, lights, positions, facing_down=False, bounces=0, albedo=0.
         offset += len(v)
     n = len(positions)
     flip = np.diag([1.0, -1.0, -1.0]) if facing_down else np.eye(3)   # a right-handed frame
-    return {
-        "mesh_vertices": np.concatenate(verts).astype(np.float32),
-        "mesh_faces": np.concatenate(faces).astype(np.int32),
-        "mesh_albedo": np.full((sum(len(f) for f in faces), 3), albedo, np.float32),
-        "scene_json": json.dumps({"lights": lights, "bake": {"bounces": bounces}}),
-        "position": np.asarray(positions, np.float32),
-        "normal": np.tile(flip[:, 2], (n, 1)).astype(np.float32),
-        "basis": np.tile(RNM @ flip.T, (n, 1, 1)).astype(np.float32),
-    }
+    return Baked(
+        texels=np.zeros((n, N_CHANNELS), np.float32), texel_xy=np.zeros((n, 2), np.int32),
+        atlas_size=np.array([1, 1], np.int32),
+        mesh_vertices=np.concatenate(verts).astype(np.float32),
+        mesh_faces=np.concatenate(faces).astype(np.int32),
+        mesh_albedo=np.full((sum(len(f) for f in faces), 3), albedo, np.float32),
+        scene_json=json.dumps({"lights": lights, "bake": {"bounces": bounces}}),
+        position=np.asarray(positions, np.float32),
+        normal=np.tile(flip[:, 2], (n, 1)).astype(np.float32),
+        basis=np.tile(RNM @ flip.T, (n, 1, 1)).astype(np.float32),
+    )
 
 
 def grid_points(n, half=0.8, z=0.0, seed=0):
@@ -172,8 +180,7 @@ def test_rect_quad_in_the_mesh_is_the_lamp_itself():
     lamp = square(0.5, z=1.0, flip=True)
     lights = [{"type": "rect", "transform": down, "radiance": [2, 2, 2], "configs": ["hq"]},
               {"type": "directional", "direction": [0, 0, -1], "irradiance": [1, 1, 1]}]
-    baked = toy_baked([square(10), lamp], lights, pts)
-    baked["mesh_light"] = np.array([-1, -1, 0, 0])
+    baked = replace(toy_baked([square(10), lamp], lights, pts), mesh_light=np.array([-1, -1, 0, 0]))
     for config in ("hq", "lq"):
         got = mitsuba_ref.reference_effects(baked, config, np.arange(3), spp=2048, seed=9)
         sun = np.maximum(RNM[:, 2], 0)
@@ -183,10 +190,9 @@ def test_rect_quad_in_the_mesh_is_the_lamp_itself():
                                        rtol=1e-2, atol=1e-6)
         else:
             assert "area" not in got
-    del baked["mesh_light"]      # found geometrically instead: the same scene
-    again = mitsuba_ref.reference_irradiance(baked, "hq", np.arange(3), spp=2048, seed=9)
-    assert np.allclose(again, mitsuba_ref.reference_irradiance(
-        dict(baked, mesh_light=np.array([-1, -1, 0, 0])), "hq", np.arange(3), spp=2048, seed=9))
+    geometric = replace(baked, mesh_light=None)      # found geometrically instead: the same scene
+    again = mitsuba_ref.reference_irradiance(geometric, "hq", np.arange(3), spp=2048, seed=9)
+    assert np.allclose(again, mitsuba_ref.reference_irradiance(baked, "hq", np.arange(3), spp=2048, seed=9))
 
 
 def test_lamp_surface_reflects_like_any_surface():
@@ -196,7 +202,7 @@ def test_lamp_surface_reflects_like_any_surface():
     pts = grid_points(64, half=0.5, seed=10)
     point = {"type": "point", "position": [0, 0, 0.5], "intensity": [1, 1, 1]}
     plain = toy_baked([square(10), square(0.5, z=1.0, flip=True)], [point], pts, bounces=1)
-    lamp = dict(plain, mesh_light=np.array([-1, -1, 1, 1]), scene_json=json.dumps(
+    lamp = replace(plain, mesh_light=np.array([-1, -1, 1, 1]), scene_json=json.dumps(
         {"lights": [point, {"type": "rect", "transform": down, "radiance": [0, 0, 0]}], "bake": {"bounces": 1}}))
     a, b = (mitsuba_ref.reference_effects(d, "hq", np.arange(64), spp=2048, seed=11)["indirect"].value
             for d in (plain, lamp))

@@ -1,7 +1,7 @@
-"""An independent Mitsuba 3 reference for the baker's basis irradiance (a test helper).
+"""An independent Mitsuba 3 reference for the baker's basis irradiance.
 
-From a baked.npz-like dict (the contract in DESIGN.md) this rebuilds the scene in Mitsuba 3 and
-computes, at the baker's own sample points, for one light config,
+From a `Baked` (jaxlm.contracts.baked) this rebuilds the scene in Mitsuba 3 and computes, at
+the baker's own sample points, for one light config,
 
     b_k(i) = ∫_{hemisphere of n_i} L(ω) max(0, b_k·ω) dω          k = 0, 1, 2, per RGB channel,
 
@@ -27,6 +27,9 @@ Choices that must match the baker (see `bake/scene.py`, `bake/direct.py`):
 - rect lights are surfaces too, as in Mitsuba: their quad (in the baker's mesh) occludes and
   reflects with its albedo, and emits toward local +z only;
 - diffuse surfaces reflect on both sides (`twosided`), with the faces' albedo from `mesh_albedo`.
+
+Mitsuba 3 is a dev extra (`pip install jaxlm[dev]`): it is imported on first use, by
+`load_mitsuba`; `unavailable()` says why it cannot run on this machine, if it cannot.
 """
 
 from __future__ import annotations
@@ -38,34 +41,41 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.stats import qmc
 
-_LLVM19 = "/usr/lib/x86_64-linux-gnu/libLLVM-19.so"
-if os.path.exists(_LLVM19):
-    os.environ.setdefault("DRJIT_LIBLLVM_PATH", _LLVM19)
+from jaxlm.contracts.baked import Baked
+from jaxlm.contracts.channels import map_columns
 
-import drjit as dr  # noqa: E402
-import mitsuba as mi  # noqa: E402
-
+# Mitsuba's LLVM backend crashes with Debian's libLLVM 14-16 but works with 19: use that one
+# when it is installed and DRJIT_LIBLLVM_PATH names no other.
+LLVM19 = "/usr/lib/x86_64-linux-gnu/libLLVM-19.so"
+mi = dr = None   # the mitsuba and drjit modules, once load_mitsuba() has imported them
 VARIANT = "llvm_ad_rgb"
 EFFECTS = ("delta", "area", "sky", "indirect")
 WAVEFRONT = 1 << 19      # rays per Mitsuba launch: bounds memory (~100 B per lane and vertex)
 
 
-def require_mitsuba() -> None:
-    """Skip the calling test module when Mitsuba's LLVM variant cannot run on this machine."""
-    import pytest
-
-    try:
-        load_mitsuba()
-    except (ImportError, RuntimeError, AttributeError) as exc:  # no LLVM backend here
-        pytest.skip(f"Mitsuba LLVM variant unavailable: {exc}", allow_module_level=True)
-
-
 def load_mitsuba() -> None:
-    """Select the LLVM RGB variant and run one JIT kernel (raises ImportError/RuntimeError
-    when Mitsuba cannot run here, e.g. without libLLVM)."""
+    """Import Mitsuba 3 (module globals mi, dr), select the LLVM RGB variant and run one JIT
+    kernel. Raises ImportError/RuntimeError when Mitsuba cannot run here (e.g. no libLLVM)."""
+    global mi, dr
+    if mi is None:
+        if os.path.exists(LLVM19):
+            os.environ.setdefault("DRJIT_LIBLLVM_PATH", LLVM19)
+        import drjit
+        import mitsuba
+
+        mi, dr = mitsuba, drjit
     if mi.variant() != VARIANT:
         mi.set_variant(VARIANT)
     dr.eval(mi.Float([1.0, 2.0]) + 1.0)
+
+
+def unavailable() -> str | None:
+    """Why Mitsuba's LLVM variant cannot run on this machine, or None when it can."""
+    try:
+        load_mitsuba()
+    except (ImportError, RuntimeError, AttributeError) as exc:  # not installed, no LLVM backend
+        return f"Mitsuba LLVM variant unavailable: {exc}"
+    return None
 
 
 @dataclass
@@ -82,7 +92,7 @@ class Effect:
 class RefScene:
     """The Mitsuba scene of one config plus what the estimators need to know about it."""
 
-    scene: "mi.Scene"
+    scene: object          # mitsuba.Scene
     delta: list            # Mitsuba emitters: directional and point
     area: list             # Mitsuba emitters of the rect lights
     has_sky: bool
@@ -93,7 +103,7 @@ class RefScene:
 
     def offsets(self, p: np.ndarray) -> np.ndarray:
         """(m,) ray origin offsets along n for points p (m, 3): the baker's convention
-        (bake.trace: 1e-5 · extent + 4e-6 · max|p|), so that both sides test the same rays."""
+        (jaxlm.bake.trace: 1e-5 · extent + 4e-6 · max|p|), so that both sides test the same rays."""
         return 1e-5 * self.extent + 4e-6 * np.abs(p).max(axis=1)
 
 
@@ -151,21 +161,21 @@ def _light_object(light: dict, bsdf) -> dict:
     raise ValueError(f"unknown light type {kind!r}")
 
 
-def build_scene(baked: dict, config: str, *, twosided: bool = True) -> RefScene:
-    """The Mitsuba scene of `config` ("hq" or "lq") from a baked.npz-like dict.
+def build_scene(baked: Baked, config: str, *, twosided: bool = True) -> RefScene:
+    """The Mitsuba scene of `config` ("hq" or "lq") of a bake (its scene_json and mesh).
 
     One mesh per distinct face albedo; lights from `scene_json`, kept when `config` is in their
     "configs" (default both); `bounces` from its "bake" settings (default 0). The baker's mesh
-    holds each rect light's quad as a surface (faces marked by `mesh_light` when the dict has
+    holds each rect light's quad as a surface (faces marked by `mesh_light` when the bake has
     it, else found geometrically); those faces become the Mitsuba rectangle (with their albedo,
     emitting only when the light is in `config`), not a second, coincident mesh. A rect light
     with no quad in the mesh is a black occluder.
     """
     load_mitsuba()
-    scene_dict = json.loads(str(baked["scene_json"]))
-    vertices = np.asarray(baked["mesh_vertices"], np.float64)
-    faces = np.asarray(baked["mesh_faces"], np.int64)
-    albedo = np.asarray(baked["mesh_albedo"], np.float32)
+    scene_dict = json.loads(baked.scene_json)
+    vertices = np.asarray(baked.mesh_vertices, np.float64)
+    faces = np.asarray(baked.mesh_faces, np.int64)
+    albedo = np.asarray(baked.mesh_albedo, np.float32)
     objects: dict = {"type": "scene"}
     ordinary = np.ones(len(faces), bool)
     kinds = {}
@@ -174,7 +184,7 @@ def build_scene(baked: dict, config: str, *, twosided: bool = True) -> RefScene:
         name = f"light{j}"
         bsdf = None
         if light["type"] == "rect":
-            quad = (np.asarray(baked["mesh_light"]) == j if "mesh_light" in baked
+            quad = (baked.mesh_light == j if baked.mesh_light is not None
                     else _rect_faces(vertices, faces, light["transform"]))
             ordinary &= ~quad
             bsdf = _bsdf(albedo[quad].mean(axis=0) if quad.any() else np.zeros(3), twosided)
@@ -349,7 +359,7 @@ def _hemisphere_estimates(ref: RefScene, effect: str, p, n, basis, u, sampler) -
     return (_lobes(basis, n, d) / pdf[..., None])[..., None] * L[:, :, None, :]
 
 
-def reference_effects(baked: dict, config: str, idx, spp: int = 1024, seed: int = 0, *,
+def reference_effects(baked: Baked, config: str, idx, spp: int = 1024, seed: int = 0, *,
                       effects=EFFECTS, twosided: bool = True) -> dict:
     """Per-effect reference b_k at the samples `idx` of `baked` for light config `config`.
 
@@ -359,10 +369,10 @@ def reference_effects(baked: dict, config: str, idx, spp: int = 1024, seed: int 
     """
     ref = build_scene(baked, config, twosided=twosided)
     idx = np.asarray(idx)
-    p = np.asarray(baked["position"], np.float64)[idx]
-    n = np.asarray(baked["normal"], np.float64)[idx]
+    p = np.asarray(baked.position, np.float64)[idx]
+    n = np.asarray(baked.normal, np.float64)[idx]
     n /= np.linalg.norm(n, axis=1, keepdims=True)
-    basis = np.asarray(baked["basis"], np.float64)[idx]
+    basis = np.asarray(baked.basis, np.float64)[idx]
     rng = np.random.default_rng(seed)
     spp = max(2, int(spp) + int(spp) % 2)    # two equal halves for the hemisphere mixture
     wanted = {"delta": bool(ref.delta), "area": bool(ref.area), "sky": ref.has_sky,
@@ -403,7 +413,7 @@ def reference_effects(baked: dict, config: str, idx, spp: int = 1024, seed: int 
     return out
 
 
-def reference_irradiance(baked: dict, config: str, idx, spp: int = 1024, seed: int = 0) -> np.ndarray:
+def reference_irradiance(baked: Baked, config: str, idx, spp: int = 1024, seed: int = 0) -> np.ndarray:
     """Reference b_k, all effects of the scene summed: float64 (len(idx), 3 basis, 3 rgb).
 
     Same layout as texels[:, b0.r:b2.b + 1].reshape(-1, 3, 3) of the config.
@@ -412,7 +422,7 @@ def reference_irradiance(baked: dict, config: str, idx, spp: int = 1024, seed: i
     return sum((e.value for e in effects.values()), np.zeros((len(np.asarray(idx)), 3, 3)))
 
 
-def reference_dominant(baked: dict, config: str, idx) -> tuple[np.ndarray, np.ndarray]:
+def reference_dominant(baked: Baked, config: str, idx) -> tuple[np.ndarray, np.ndarray]:
     """dom and dir of the delta lights of `config` at the samples `idx`: float64 (n, 3) each.
 
     dom: the shadowed irradiance at the true normal, E·max(0, n·l) or I/d²·max(0, n·l), of the
@@ -421,8 +431,8 @@ def reference_dominant(baked: dict, config: str, idx) -> tuple[np.ndarray, np.nd
     """
     ref = build_scene(baked, config)
     idx = np.asarray(idx)
-    p = np.asarray(baked["position"], np.float64)[idx]
-    n = np.asarray(baked["normal"], np.float64)[idx]
+    p = np.asarray(baked.position, np.float64)[idx]
+    n = np.asarray(baked.normal, np.float64)[idx]
     n /= np.linalg.norm(n, axis=1, keepdims=True)
     dom, direction = np.zeros((len(idx), 3)), np.zeros((len(idx), 3))
     best = np.zeros(len(idx))
@@ -437,8 +447,8 @@ def reference_dominant(baked: dict, config: str, idx) -> tuple[np.ndarray, np.nd
 
 def baked_basis(texels: np.ndarray, config: str) -> np.ndarray:
     """The baker's b_k of `config` from (n, 30) texels: float64 (n, 3 basis, 3 rgb)."""
-    c0 = 15 * ("hq", "lq").index(config)
-    return np.asarray(texels[:, c0 + 6:c0 + 15], np.float64).reshape(-1, 3, 3)
+    columns = slice(map_columns(config, "b0").start, map_columns(config, "b2").stop)
+    return np.asarray(texels[:, columns], np.float64).reshape(-1, 3, 3)
 
 
 @dataclass

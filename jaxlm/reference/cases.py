@@ -1,8 +1,10 @@
 """The scenes on which the baker is compared with Mitsuba 3, and the comparison itself.
 
-Shared by tests/bake/test_bake_mitsuba.py and benchmarks/bake_vs_mitsuba.py (which puts this
-folder on sys.path). Every case bakes with the denoiser off: it checks the estimator; the
-denoised bake's bias is issue 6's test.
+Shared by tests/bake/test_bake_mitsuba.py and benchmarks/bake_vs_mitsuba.py. Every case bakes
+with the denoiser off: it checks the estimator; the denoised bake's bias is issue 6's test.
+The scenes are the repository's (tests/data/mitsuba_yard.json, benchmarks/scenes/monastery.json)
+and the shared level beside it; a case that needs a file outside the repository names it
+(`Case.requires`).
 """
 
 from __future__ import annotations
@@ -16,7 +18,9 @@ from typing import Callable
 
 import numpy as np
 
-import mitsuba_ref
+from jaxlm.contracts.baked import Baked
+from jaxlm.contracts.channels import CONFIGS
+from jaxlm.reference import mitsuba
 
 ROOT = Path(__file__).resolve().parents[2]
 DATA = ROOT / "tests" / "data"
@@ -29,7 +33,7 @@ SAMPLED = {"samples": 1024, "denoise": False}
 
 def cornell(**bake) -> tuple[dict, Path]:
     """The built-in `cornell` scene dict (lamp hq+lq, point light lq only)."""
-    from bake.scene import cornell_dict
+    from jaxlm.bake.scene import cornell_dict
 
     d = cornell_dict()
     d["bake"].update(bake)
@@ -87,16 +91,15 @@ CASES = {
 }
 
 
-def bake_case(name: str, **bake) -> dict:
-    """Bake case `name` (bake settings overridden by `bake`) -> the baked.npz arrays."""
-    from bake.bake import bake_scene
-    from bake.io import baked_arrays
-    from bake.scene import scene_from_dict
+def bake_case(name: str, **bake) -> Baked:
+    """Bake case `name` (bake settings overridden by `bake`)."""
+    from jaxlm.bake.bake import bake_scene
+    from jaxlm.bake.scene import scene_from_dict
 
     d, base = CASES[name].scene()
     d = copy.deepcopy(d)
     d["bake"].update(bake)
-    return baked_arrays(bake_scene(scene_from_dict(d, base), progress=False, log=None))
+    return bake_scene(scene_from_dict(d, base), progress=False, log=None).baked()
 
 
 def subset(n: int, size: int, seed: int = 0) -> np.ndarray:
@@ -108,19 +111,19 @@ def subset(n: int, size: int, seed: int = 0) -> np.ndarray:
 
 @dataclass
 class ConfigResult:
-    comparison: mitsuba_ref.Comparison
+    comparison: mitsuba.Comparison
     baker: np.ndarray          # (n, 3, 3) float64
     reference: np.ndarray      # (n, 3, 3) float64
     seconds: float             # reference time
 
 
-def evaluate(baked: dict, idx: np.ndarray, spp: int, seed: int = 1) -> dict[str, ConfigResult]:
+def evaluate(baked: Baked, idx: np.ndarray, spp: int, seed: int = 1) -> dict[str, ConfigResult]:
     """Per config: the baker's b_k at texels `idx` against Mitsuba's."""
     out = {}
-    for config in ("hq", "lq"):
+    for config in CONFIGS:
         start = time.perf_counter()
-        ref = mitsuba_ref.reference_irradiance(baked, config, idx, spp=spp, seed=seed)
+        ref = mitsuba.reference_irradiance(baked, config, idx, spp=spp, seed=seed)
         seconds = time.perf_counter() - start
-        got = mitsuba_ref.baked_basis(baked["texels"][idx], config)
-        out[config] = ConfigResult(mitsuba_ref.compare(got, ref), got, ref, seconds)
+        got = mitsuba.baked_basis(baked.texels[idx], config)
+        out[config] = ConfigResult(mitsuba.compare(got, ref), got, ref, seconds)
     return out

@@ -1,33 +1,35 @@
 """The bake as a pipeline of stages: load -> unwrap -> rasterize -> lighting -> denoise -> result.
 
-Each stage is one library call; `bake_scene` runs them in order, reports the plan, the rays
-traced per effect and one timing line per stage, and returns a `BakeResult` that
-`write_baked` turns into baked.npz (see bake.io).
+Each stage is one library call; `bake_scene` runs them in order (jaxlm.contracts.stages),
+reports the plan, the rays traced per effect and one timing line per stage, and returns a
+`BakeResult` whose `baked()` is the baked.npz contract (jaxlm.contracts.baked.Baked).
 
-    scene = load_scene("cornell")            # bake.scene: parse, validate, load meshes
+    scene = load_scene("cornell")            # jaxlm.bake.scene: parse, validate, load meshes
     result = bake_scene(scene)               # unwrap (xatlas), raster (+ frames, anti-leak),
-                                             # lighting (bake.lighting), denoise (bake.denoise)
-    write_baked("baked.npz", result)
+                                             # lighting (jaxlm.bake.lighting), denoise (jaxlm.bake.denoise)
+    result.baked().save("baked.npz")
 """
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass, field
 from typing import Callable
 
 import numpy as np
 
-from bake.adaptive import compute_lighting_adaptive
-from bake.io import write_baked
-from bake.lighting import Lighting, compute_lighting
-from bake.plan import make_plan
-from bake.raster import rasterize
-from bake.trace import Tracer
-from bake.types import Samples, Scene
-from bake.unwrap import Unwrap, unwrap
+from jaxlm.bake.adaptive import compute_lighting_adaptive
+from jaxlm.bake.lighting import Lighting, compute_lighting
+from jaxlm.bake.plan import make_plan
+from jaxlm.bake.raster import rasterize
+from jaxlm.bake.scene import load_scene, with_settings
+from jaxlm.bake.trace import Tracer
+from jaxlm.bake.types import Samples, Scene
+from jaxlm.bake.unwrap import Unwrap, unwrap
+from jaxlm.contracts.baked import Baked
+from jaxlm.contracts.errors import JaxlmError
+from jaxlm.contracts.stages import Stages
 
-__all__ = ["BakeResult", "bake_scene", "write_baked"]
+__all__ = ["BakeResult", "bake", "bake_scene"]
 
 
 @dataclass
@@ -39,7 +41,8 @@ class BakeResult:
     lighting: the lighting stage's result (exact and sampled parts, rays, plan).
     mesh: mesh_vertices float32 (V', 3), mesh_faces int32 (F, 3), mesh_uv float32 (V', 2),
         mesh_albedo float32 (F, 3), mesh_light int32 (F,).
-    scene_json: the scene as baked. timings: stage -> wall seconds. rays: effect -> rays.
+    scene_json: the scene as baked; scene_name: the built-in scene's name, "" for a file.
+    timings: stage -> wall seconds. rays: effect -> rays.
     trace_seconds: effect -> seconds spent inside embreex, summed over the tracing threads.
     threads: how many tracing threads ran.
     """
@@ -49,11 +52,24 @@ class BakeResult:
     lighting: Lighting
     mesh: dict[str, np.ndarray]
     scene_json: str
+    scene_name: str
     unwrapped: Unwrap
     timings: dict[str, float] = field(default_factory=dict)
     rays: dict[str, int] = field(default_factory=dict)
     trace_seconds: dict[str, float] = field(default_factory=dict)
     threads: int = 1
+
+    def baked(self) -> Baked:
+        """The baked.npz contract of this bake (validated: finite texels, shapes, dtypes)."""
+        s = self.samples
+        baked = Baked(texels=np.asarray(self.texels, np.float32), texel_xy=s.texel_xy.astype(np.int32),
+                      atlas_size=np.asarray(s.atlas_size, np.int32), position=s.position.astype(np.float32),
+                      normal=s.normal.astype(np.float32), basis=s.basis.astype(np.float32),
+                      face=s.face.astype(np.int32), chart=np.asarray(s.extra["chart"], np.int32),
+                      scene_json=self.scene_json, scene_name=self.scene_name, **self.mesh,
+                      source="the bake")
+        baked.validate()
+        return baked
 
 
 def render_mesh(scene: Scene, unwrapped: Unwrap) -> dict[str, np.ndarray]:
@@ -69,30 +85,26 @@ def render_mesh(scene: Scene, unwrapped: Unwrap) -> dict[str, np.ndarray]:
 
 
 def _denoise(lighting: Lighting, samples: Samples, enabled: bool, progress: bool) -> np.ndarray:
-    """The denoise stage: bake.denoise on the sampled part only (a no-op without one)."""
+    """The denoise stage: jaxlm.bake.denoise on the sampled part only (a no-op without one)."""
     if not enabled or lighting.stochastic is None:
         return lighting.texels
-    from bake.denoise import denoise_lighting  # pyoidn loads only when there is noise
+    from jaxlm.bake.denoise import denoise_lighting  # pyoidn loads only when there is noise
 
     return denoise_lighting(lighting, samples, enabled=enabled, progress=progress)
 
 
 def bake_scene(scene: Scene, *, progress: bool = True, threads: int | None = None,
-               log: Callable[[str], None] | None = print) -> BakeResult:
+               log: Callable[[str], None] | None = print,
+               on_stage: Callable[[str, float], None] | None = None) -> BakeResult:
     """Run every stage of the bake on a loaded scene (settings from scene.settings).
 
     threads: tracing threads (default: all cores); the result does not depend on it.
     log: where the plan, rays and stage timings go (None: silent).
+    on_stage: called with (stage name, seconds) as each stage ends.
     """
-    say = log or (lambda _line: None)
+    stages = Stages(log=log, on_stage=on_stage)
+    say, stage = stages.say, stages.run
     settings = scene.settings
-    timings: dict[str, float] = {}
-
-    def stage(name: str, fn, *args, **kwargs):
-        start = time.perf_counter()
-        out = fn(*args, **kwargs)
-        timings[name] = time.perf_counter() - start
-        return out
 
     say(f"scene: {len(scene.faces):,} triangles, {len(scene.lights)} lights; "
         + (f"resolution {settings.resolution}" if settings.resolution else
@@ -120,9 +132,26 @@ def bake_scene(scene: Scene, *, progress: bool = True, threads: int | None = Non
     rays = {"antileak": int(tracer.rays.get("antileak", 0)), **lighting.rays}
     say(lighting.summary())
     say(f"  antileak      {rays['antileak']:>14,} rays")
+    timings = stages.seconds
     say("stages: " + ", ".join(f"{k} {v:.2f} s" for k, v in timings.items())
         + f"; total {sum(timings.values()):.2f} s")
     return BakeResult(texels=texels, samples=samples, lighting=lighting,
                       mesh=render_mesh(scene, unwrapped), scene_json=scene.source_json,
-                      unwrapped=unwrapped, timings=timings, rays=rays,
+                      scene_name=scene.name, unwrapped=unwrapped, timings=timings, rays=rays,
                       trace_seconds=dict(tracer.trace_seconds), threads=tracer.threads)
+
+
+def bake(scene: Scene | str, *, progress: bool = False, threads: int | None = None,
+         log: Callable[[str], None] | None = None, on_stage: Callable[[str, float], None] | None = None,
+         **settings) -> Baked:
+    """Bake a scene (a loaded Scene, a scene .json or mesh file, or a built-in name such as
+    "cornell") into a Baked lightmap. settings override the scene's "bake" section:
+    resolution, texels_per_unit, samples, bounces, seed, denoise, noise_target. See
+    `bake_scene` for threads, log and on_stage. Raises JaxlmError on a bad scene or option.
+    """
+    if threads is not None and threads < 1:
+        raise JaxlmError(f"threads must be at least 1, got {threads}")
+    if not isinstance(scene, Scene):
+        scene = load_scene(scene)
+    scene = with_settings(scene, **settings)
+    return bake_scene(scene, progress=progress, threads=threads, log=log, on_stage=on_stage).baked()

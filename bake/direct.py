@@ -23,11 +23,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from bake import kernels
-from bake.plan import Emitter, Plan
-from bake.sampling import RectFrame, basis_lobes, lobe_integrals, stratified, unit_or_zero
-from bake.trace import Tracer
-from jaxlm.io import CHANNELS, CONFIGS
+from jaxlm.bake import kernels
+from jaxlm.bake.plan import Emitter, Plan
+from jaxlm.bake.sampling import RectFrame, basis_lobes, lobe_integrals, stratified, unit_or_zero
+from jaxlm.bake.trace import Tracer
+from jaxlm.contracts.channels import CHANNELS, CONFIGS
 
 
 def config_columns(config: str) -> int:
@@ -70,7 +70,7 @@ class Accum:
 
 
 def delta_kind(emitter: Emitter) -> tuple[int, np.ndarray]:
-    """(kind, vec) of a delta emitter for bake.kernels.toward_light."""
+    """(kind, vec) of a delta emitter for jaxlm.bake.kernels.toward_light."""
     if emitter.type == "directional":
         return kernels.DIRECTIONAL, -emitter.direction
     return kernels.POINT, emitter.position
@@ -81,7 +81,7 @@ CONFIG_STARTS = np.array([config_columns(c) for c in CONFIGS], dtype=np.int64)
 
 @dataclass(frozen=True)
 class DeltaLights:
-    """The plan's L delta emitters as arrays for the compiled loops (bake.kernels).
+    """The plan's L delta emitters as arrays for the compiled loops (jaxlm.bake.kernels).
 
     kinds: (L,) int64 DIRECTIONAL / POINT; vecs: (L, 3) float64 (unit toward the light, or
     its position); colors: (L, C, 3) float64 per config."""
@@ -105,7 +105,7 @@ def delta_chunk(tracer: Tracer, lights: DeltaLights, position: np.ndarray, norma
 
     position, normal (m, 3), basis (m, 3, 3): C-contiguous float64 or float32; texel_xy (m, 2)
     int their atlas pixels (they order the rays). One compiled loop builds and traces the chunk's
-    shadow rays in Embree packets, one shades (bake.kernels). Returns the number of culled
+    shadow rays in Embree packets, one shades (jaxlm.bake.kernels). Returns the number of culled
     (texel, light) pairs.
     """
     visible = np.empty((len(lights.kinds), len(position)), dtype=bool)

@@ -16,13 +16,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from bake.direct import delta_kind, hemisphere_weights, normalised_mean
-from bake.kernels import delta_light_rays
-from bake.plan import Plan
-from bake.sampling import (RectFrame, cosine_around, lobe_integrals, padded, stratified,
+from jaxlm.bake.direct import delta_kind, hemisphere_weights, normalised_mean
+from jaxlm.bake.kernels import delta_light_rays
+from jaxlm.bake.plan import Plan
+from jaxlm.bake.sampling import (RectFrame, cosine_around, lobe_integrals, padded, stratified,
                            uniforms)
-from bake.trace import Tracer
-from jaxlm.io import CONFIGS
+from jaxlm.bake.trace import Tracer
+from jaxlm.contracts.channels import CONFIGS
 
 
 def _next_event(tracer: Tracer, plan: Plan, frames: list[RectFrame], x: np.ndarray,

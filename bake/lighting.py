@@ -20,13 +20,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from bake import kernels
-from bake.direct import DeltaLights, config_columns, delta_chunk, sampled_chunk
-from bake.indirect import indirect_chunk
-from bake.plan import Plan, make_plan
-from bake.trace import Tracer
-from bake.types import Samples, Scene
-from jaxlm.io import CONFIGS, N_CHANNELS
+from jaxlm.bake import kernels
+from jaxlm.bake.direct import DeltaLights, config_columns, delta_chunk, sampled_chunk
+from jaxlm.bake.indirect import indirect_chunk
+from jaxlm.bake.plan import Plan, make_plan
+from jaxlm.bake.trace import Tracer
+from jaxlm.bake.types import Samples, Scene
+from jaxlm.contracts.channels import CONFIGS, N_CHANNELS
 
 DELTA_CHUNK = 1 << 16    # texels per delta-pass work item (1 << 14 traced 3% slower)
 PATHS_CHUNK = 1 << 15    # (texel, sample) pairs per sampled / indirect work item
@@ -110,7 +110,7 @@ def _zeros(shape: tuple[int, int]) -> np.ndarray:
 
 def compute_lighting(scene: Scene, samples: Samples, *, progress: bool = True,
                      threads: int | None = None, tracer: Tracer | None = None) -> Lighting:
-    """Light every sample of `samples` as `scene` calls for (see bake.plan and bake.direct).
+    """Light every sample of `samples` as `scene` calls for (see jaxlm.bake.plan and jaxlm.bake.direct).
 
     threads: tracing threads (default os.cpu_count()); the result does not depend on it.
     tracer: an existing Tracer of the scene's mesh to reuse (its `threads` then apply).

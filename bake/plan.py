@@ -26,8 +26,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from bake.types import Light, Scene
-from jaxlm.io import CONFIGS
+from jaxlm.bake.types import Light, Scene
+from jaxlm.contracts.channels import CONFIGS
 
 DELTA_TYPES = ("directional", "point")
 SAMPLED_TYPES = ("rect", "sky")

@@ -1,6 +1,6 @@
 """Ray queries over Embree, threaded, with ray counting.
 
-Closest hits go through embreex, occlusion through bake.embree's packets of 8 on the same Embree
+Closest hits go through embreex, occlusion through jaxlm.bake.embree's packets of 8 on the same Embree
 library (embreex has no packet queries). Both trace with the GIL released, so the bake runs its
 chunks of work on a thread pool (`Tracer.map`): each worker builds its rays with numpy or numba
 (which also release the GIL), traces them and shades them.
@@ -25,8 +25,8 @@ from embreex import rtcore_scene as rtcs
 from embreex.mesh_construction import TriangleMesh
 from tqdm import tqdm
 
-from bake.embree import EmbreeScene
-from bake.sampling import unit_or_zero
+from jaxlm.bake.embree import EmbreeScene
+from jaxlm.bake.sampling import unit_or_zero
 
 # Origin offset = EPS_EXTENT * scene extent + EPS_POSITION * max|p|: about 1 mm in a 100 m level,
 # and 64 float32 ulps of the position, far above embree's own hit-point error.
@@ -87,7 +87,7 @@ class Tracer:
     @property
     def eps_terms(self) -> tuple[float, float]:
         """(base, per_position): eps(p) = base + per_position · max|p_xyz| (for compiled loops,
-        bake.kernels.ray_offset)."""
+        jaxlm.bake.kernels.ray_offset)."""
         return EPS_EXTENT * self.extent, EPS_POSITION
 
     def eps(self, position: np.ndarray) -> np.ndarray:
@@ -102,7 +102,7 @@ class Tracer:
         return (position + self.eps(position)[:, None] * side).astype(np.float32)
 
     def packet(self):
-        """A new bake.embree ray packet of the scene, for a compiled loop on one thread."""
+        """A new jaxlm.bake.embree ray packet of the scene, for a compiled loop on one thread."""
         return self._packets.packet()
 
     def count(self, effect: str, n: int, seconds: float) -> None:
@@ -135,7 +135,7 @@ class Tracer:
 
         origins: (n, 3) float32; directions: (n, 3) or (1, 3) float32 (one shared direction);
         tmax: (n,) or None (unbounded). Traced on the calling thread in packets of 8
-        (bake.embree).
+        (jaxlm.bake.embree).
         """
         n = len(origins)
         if n == 0:
@@ -189,7 +189,7 @@ class Tracer:
 
 def occlusion_rate(tracer: Tracer, origins: np.ndarray, directions: np.ndarray,
                    tfar: np.ndarray, *, packets: bool = False) -> float:
-    """Occlusion rays per second of bare embreex (packets: of bake.embree's packets of 8) on
+    """Occlusion rays per second of bare embreex (packets: of jaxlm.bake.embree's packets of 8) on
     prepared rays: origins, directions (n, 3) float32, tfar (n,) float32; in chunks of
     CHUNK_RAYS over `tracer`'s thread pool size, only the tracer running while the clock runs
     (after one warm-up chunk per thread)."""
@@ -216,7 +216,7 @@ def raw_occlusion_rate(tracer: Tracer, n: int = 2_000_000, seed: int = 0,
                        position: np.ndarray | None = None,
                        normal: np.ndarray | None = None, packets: bool = False) -> float:
     """Occlusion rays per second of bare embreex on `tracer`'s scene and threads: the ceiling
-    (packets: of bake.embree's packets of 8 instead).
+    (packets: of jaxlm.bake.embree's packets of 8 instead).
 
     Random unbounded rays, prepared beforehand so only embreex runs while the clock runs, in
     chunks of CHUNK_RAYS over the same thread pool size as the bake. Without `position`,

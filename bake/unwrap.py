@@ -23,7 +23,7 @@ import scipy.sparse
 import scipy.sparse.csgraph
 import xatlas
 
-from jaxlm.errors import JaxlmError
+from jaxlm.contracts.errors import JaxlmError
 
 TARGET_USE = 0.88    # used fraction of the atlas the density search aims at first
 USE_TOL = 0.05       # a fitting pack this close to the target is accepted

@@ -1,11 +1,14 @@
-"""`jaxlm optimize`: merge texels, assign them to BC blocks, encode, write OUT/.
+"""`jaxlm optimize`: merge texels, assign them to BC blocks, encode; `Optimized.save` writes OUT/.
 
-Stages (each timed in report.json "times_s"):
+`optimize(baked)` runs in memory and returns a `jaxlm.contracts.optimized.Optimized`;
+`optimize_file` is the command: load, optimize, save. Stages (each timed in report.json
+"times_s"):
 1. merge: jaxlm.merge.merge (skipped for layout "identity");
 2. blocks: which pixel of the new atlas holds each merged texel (jaxlm.blocks);
 3. encode: the ten textures with jaxlm.bc (BC6H UF16 for lighting; directions as jaxlm.bc
    chooses), decoded again with jaxlm.bc to measure the error;
-4. write: OUT/{hq,lq}_{dir,dom,b0,b1,b2}.dds, optimized.npz, report.json, atomically.
+4. write (Optimized.save): OUT/{hq,lq}_{dir,dom,b0,b1,b2}.dds, optimized.npz, report.json,
+   atomically.
 
 Layouts:
 - "optimized": merged texels in blocks chosen by jaxlm.blocks.assign (surrogate-optimized);
@@ -29,30 +32,24 @@ layout's BC payload; dds_files = the written files with headers.
 from __future__ import annotations
 
 import os
-import time
-from pathlib import Path
+from typing import Callable
 
 import numpy as np
-from scipy import ndimage
 from tqdm.auto import tqdm
 
 import jaxlm.merge
 from jaxlm import bc, blocks
-from jaxlm.bc import dds
-from jaxlm.errors import JaxlmError
-from jaxlm.io import CONFIGS, MAPS, N_CHANNELS, atomic_dir, check_finite, load_baked, save_npz, write_json
+from jaxlm.contracts.arrays import fill_index
+from jaxlm.contracts.baked import Baked
+from jaxlm.contracts.channels import LIGHTING, N_CHANNELS, TEXTURES, is_direction, texture_columns
+from jaxlm.contracts.errors import JaxlmError
+from jaxlm.contracts.merged import Merged
+from jaxlm.contracts.optimized import Optimized
+from jaxlm.contracts.stages import Stages
 from jaxlm.merge import criterion
 
 LAYOUTS = ("optimized", "sorted", "identity")
-MERGE_METHODS = ("fast", "exact")
 REL_FLOOR = 1e-3
-TEXTURES = tuple(f"{c}_{m}" for c in CONFIGS for m in MAPS)  # column block t*3..t*3+3 is TEXTURES[t]
-LIGHTING = tuple(t for t in TEXTURES if not t.endswith("_dir"))
-
-
-def is_direction(texture: str) -> bool:
-    """Whether TEXTURES entry `texture` is a direction map."""
-    return texture.endswith("_dir")
 
 
 def round_up4(size) -> tuple[int, int]:
@@ -60,31 +57,11 @@ def round_up4(size) -> tuple[int, int]:
     return tuple(max(4, -(-int(s) // 4) * 4) for s in size)
 
 
-def check_baked(baked: dict) -> None:
-    """Raise JaxlmError unless `baked` holds texels float32 (N, 30) (finite), texel_xy int
-    (N, 2) inside atlas_size (2,)."""
-    for key in ("texels", "texel_xy", "atlas_size"):
-        if key not in baked:
-            raise JaxlmError(f"baked input: missing key '{key}'")
-    texels, xy, size = (np.asarray(baked[k]) for k in ("texels", "texel_xy", "atlas_size"))
-    if texels.ndim != 2 or texels.shape[1] != N_CHANNELS or texels.dtype != np.float32:
-        raise JaxlmError(f"baked input: texels must be float32 (N, {N_CHANNELS}), got {texels.dtype} {texels.shape}")
-    if xy.shape != (len(texels), 2) or not np.issubdtype(xy.dtype, np.integer):
-        raise JaxlmError(f"baked input: texel_xy must be int (N, 2) with N = {len(texels)}, got {xy.dtype} {xy.shape}")
-    if size.shape != (2,) or (size < 1).any():
-        raise JaxlmError(f"baked input: atlas_size must be 2 positive ints, got {size}")
-    if len(xy) and ((xy < 0).any() or (xy >= size).any()):
-        raise JaxlmError("baked input: texel_xy lies outside atlas_size")
-    check_finite(texels, "baked input: texels")
-
-
-def check_options(eps: float, abs_tol: float, method: str, layout: str) -> tuple[float, float]:
+def check_options(eps: float, abs_tol: float, method: str, layout: str, seed: int) -> tuple[float, float]:
     """Validate the options (JaxlmError naming the bad one); returns (eps, abs_tol) as floats."""
     if layout not in LAYOUTS:
         raise JaxlmError(f"unknown layout {layout!r}; expected one of {', '.join(LAYOUTS)}")
-    if method not in MERGE_METHODS:
-        raise JaxlmError(f"unknown merge method {method!r}; expected one of {', '.join(MERGE_METHODS)}")
-    return criterion.check_params(eps, abs_tol)
+    return jaxlm.merge.check_options(method, eps, abs_tol, seed)
 
 
 # --------------------------------------------------------------------------- layouts
@@ -93,16 +70,8 @@ def identity_layout(texel_xy: np.ndarray, atlas_size) -> tuple[np.ndarray, tuple
 
     Empty pixels take the nearest texel (Euclidean, scipy's distance transform).
     """
-    w, h = round_up4(atlas_size)
-    source = np.full((h, w), -1, np.int64)
-    source[texel_xy[:, 1], texel_xy[:, 0]] = np.arange(len(texel_xy))
-    if (source >= 0).sum() != len(texel_xy):
-        raise JaxlmError("baked input: texel_xy holds duplicate pixels; the identity layout needs one texel per pixel")
-    empty = source < 0
-    if empty.any() and len(texel_xy):
-        iy, ix = ndimage.distance_transform_edt(empty, return_distances=False, return_indices=True)
-        source = source[iy, ix]
-    return np.maximum(source, 0), (w, h)
+    size = round_up4(atlas_size)
+    return fill_index(texel_xy, size), size
 
 
 def block_layout(order: np.ndarray, n_merged: int) -> tuple[np.ndarray, np.ndarray, tuple[int, int]]:
@@ -142,120 +111,90 @@ def summarize(textures: dict) -> dict:
 
 
 # --------------------------------------------------------------------------- the pipeline
-def _merge(texels, *, layout, method, eps, abs_tol, seed, progress) -> tuple[np.ndarray, np.ndarray, dict]:
-    """(group int32 (N,), merged float32 (M, 30), stats); identity is no merge."""
+def _merge(texels, *, layout, method, eps, abs_tol, seed, progress) -> Merged:
+    """The merge stage; the identity layout merges nothing (one group per texel)."""
     if layout == "identity":
-        return np.arange(len(texels), dtype=np.int32), texels, {}
-    result = jaxlm.merge.merge(texels, method=method, eps=eps, abs_tol=abs_tol, seed=seed, progress=progress)
-    return np.asarray(result.group, np.int32), np.asarray(result.merged, np.float32), dict(result.stats)
+        return Merged(np.arange(len(texels), dtype=np.int32), texels, eps, abs_tol, {}, source="identity")
+    return jaxlm.merge.merge(texels, method=method, eps=eps, abs_tol=abs_tol, seed=seed, progress=progress)
 
 
-def _blocks(group, merged, baked, layout, progress) -> tuple[np.ndarray, np.ndarray, tuple, dict]:
+def _blocks(merged: Merged, baked: Baked, layout, progress) -> tuple[np.ndarray, np.ndarray, tuple, dict]:
     """(source (H', W') row of `merged` per pixel, remap_xy int32 (N, 2), (W', H'), stats)."""
     if layout == "identity":
-        source, size = identity_layout(np.asarray(baked["texel_xy"]), baked["atlas_size"])
-        return source, np.asarray(baked["texel_xy"], np.int32), size, {}
+        source, size = identity_layout(baked.texel_xy, baked.atlas_size)
+        return source, np.asarray(baked.texel_xy, np.int32), size, {}
+    group, means = merged.group, merged.merged
     # A baked pixel per merged texel (its first member's) for the spatial start.
-    first = np.empty(len(merged), np.int64)
+    first = np.empty(len(means), np.int64)
     first[group[::-1]] = np.arange(len(group) - 1, -1, -1)
-    a = blocks.assign(merged, method=layout, pixels=np.asarray(baked["texel_xy"])[first], progress=progress)
-    source, pixel, size = block_layout(a.order, len(merged))
+    a = blocks.assign(means, method=layout, pixels=baked.texel_xy[first], progress=progress)
+    source, pixel, size = block_layout(a.order, len(means))
     stats = dict(a.stats)
     stats["passes"] = [vars(p) for p in a.passes]
     return source, pixel[group], size, stats
 
 
-def _log(progress: bool, message: str) -> None:
-    """A stage line (tqdm.write keeps it clear of the progress bars)."""
-    if progress:
-        tqdm.write(f"jaxlm optimize: {message}")
+def optimize(baked: Baked, *, eps: float = criterion.DEFAULT_EPS, abs_tol: float = criterion.DEFAULT_ABS_TOL,
+             method: str = "fast", layout: str = "optimized", seed: int = 0, progress: bool = True,
+             log: Callable[[str], None] | None = None, on_stage: Callable[[str, float], None] | None = None
+             ) -> Optimized:
+    """Merge, pack and encode a Baked lightmap in memory; `Optimized.save(dir)` writes OUT/.
 
-
-def optimize(baked: dict, out_dir: str | os.PathLike, *, eps: float = criterion.DEFAULT_EPS,
-             abs_tol: float = criterion.DEFAULT_ABS_TOL, method: str = "fast", layout: str = "optimized",
-             seed: int = 0, progress: bool = True, baked_path: str | None = None) -> dict:
-    """Run the pipeline on a baked dict (see jaxlm.io.load_baked) and write OUT atomically.
-
-    Returns the report dict (also written to OUT/report.json). Raises JaxlmError on bad input
-    or options before anything is written.
+    progress: tqdm bars (and, without `log`, the stage lines through tqdm.write); log: where
+    the stage lines go; on_stage(name, seconds) as each stage ends. Raises JaxlmError on bad
+    input or options.
     """
-    eps, abs_tol = check_options(eps, abs_tol, method, layout)
-    check_baked(baked)
-    texels = np.asarray(baked["texels"])
+    eps, abs_tol = check_options(eps, abs_tol, method, layout, seed)
+    baked.validate()
+    texels = baked.texels
     n = len(texels)
     if n == 0:
-        raise JaxlmError("baked input: no texels")
-    times = {}
-    t0 = t = time.perf_counter()
-    group, merged, merge_stats = _merge(texels, layout=layout, method=method, eps=eps, abs_tol=abs_tol,
-                                        seed=seed, progress=progress)
-    times["merge"] = time.perf_counter() - t
-    _log(progress, f"merge: N={n} M={len(merged)} reduction={1 - len(merged) / n:.2%} ({times['merge']:.1f} s)")
-    t = time.perf_counter()
-    source, remap_xy, (w, h), block_stats = _blocks(group, merged, baked, layout, progress)
-    times["blocks"] = time.perf_counter() - t
-    _log(progress, f"blocks: atlas {w}x{h} ({times['blocks']:.1f} s)")
+        raise JaxlmError(f"{baked.source}: no texels")
+    stages = Stages("jaxlm optimize", log=log or (tqdm.write if progress else None), on_stage=on_stage)
+    merged = stages.run("merge", _merge, texels, layout=layout, method=method, eps=eps, abs_tol=abs_tol,
+                        seed=seed, progress=progress)
+    m = len(merged.merged)
+    stages.say(f"merge: N={n} M={m} reduction={1 - m / n:.2%} ({stages.seconds['merge']:.1f} s)")
+    source, remap_xy, (w, h), block_stats = stages.run("blocks", _blocks, merged, baked, layout, progress)
+    stages.say(f"blocks: atlas {w}x{h} ({stages.seconds['blocks']:.1f} s)")
 
     encoded, textures = {}, {}
-    times["encode"] = times["decode_errors"] = 0.0
-    for k, name in enumerate(tqdm(TEXTURES, desc="encode", unit="texture", disable=None if progress else True)):
-        direction = is_direction(name)
-        t_encode = t = time.perf_counter()
-        image = merged[:, 3 * k:3 * k + 3][source]                           # (H', W', 3)
-        enc = bc.encode_texture(image, kind="direction" if direction else "lighting")
-        times["encode"] += time.perf_counter() - t
-        t = time.perf_counter()
-        decoded = bc.decode_texture(enc)[remap_xy[:, 1], remap_xy[:, 0]]
-        textures[name] = {"format": int(enc.dxgi_format), "bytes": int(enc.data.size),
-                          **texture_errors(decoded, texels[:, 3 * k:3 * k + 3], direction),
-                          "replaced": dict(enc.stats)}  # values BC could not hold (see jaxlm.bc)
-        times["decode_errors"] += time.perf_counter() - t
+    stages.seconds["encode"] = stages.seconds["decode_errors"] = 0.0
+    for name in tqdm(TEXTURES, desc="encode", unit="texture", disable=None if progress else True):
+        direction, columns = is_direction(name), texture_columns(name)
+        with stages.stage("encode"):
+            image = merged.merged[:, columns][source]                           # (H', W', 3)
+            enc = bc.encode_texture(image, kind="direction" if direction else "lighting")
+        with stages.stage("decode_errors"):
+            decoded = bc.decode_texture(enc)[remap_xy[:, 1], remap_xy[:, 0]]
+            textures[name] = {"format": int(enc.dxgi_format), "bytes": int(enc.data.size),
+                              **texture_errors(decoded, texels[:, columns], direction),
+                              "replaced": dict(enc.stats)}  # values BC could not hold (see jaxlm.bc)
         encoded[name] = enc
-        _log(progress, f"encode {name}: format {enc.dxgi_format}, rmsle={textures[name]['rmsle']:.5f} "
-                       f"({time.perf_counter() - t_encode:.1f} s)")
+        stages.say(f"encode {name}: format {enc.dxgi_format}, rmsle={textures[name]['rmsle']:.5f}")
 
-    id_w, id_h = round_up4(baked["atlas_size"])
+    id_w, id_h = round_up4(baked.atlas_size)
     bc_bytes = sum(t["bytes"] for t in textures.values())
+    stages.seconds["total"] = stages.total()
     report = {
-        "baked": baked_path, "layout": layout, "method": method if layout != "identity" else None,
+        "baked": baked.source, "layout": layout, "method": method if layout != "identity" else None,
         "seed": seed, "eps": eps, "abs_tol": abs_tol,
-        "N": n, "M": int(len(merged)), "reduction": 1 - len(merged) / n,
-        "atlas_size": [w, h], "baked_atlas_size": [int(s) for s in baked["atlas_size"]],
+        "N": n, "M": m, "reduction": 1 - m / n,
+        "atlas_size": [w, h], "baked_atlas_size": [int(s) for s in baked.atlas_size],
         "bytes": {"raw_float32": n * N_CHANNELS * 4, "identity_bc": len(TEXTURES) * id_w * id_h,
                   "bc": bc_bytes, "bc_vs_identity": bc_bytes / (len(TEXTURES) * id_w * id_h)},
-        **summarize(textures), "textures": textures, "times_s": times,
-        "merge": merge_stats, "blocks": block_stats,
+        **summarize(textures), "textures": textures, "times_s": stages.seconds,
+        "merge": merged.stats, "blocks": block_stats,
     }
-    t = time.perf_counter()
-    with atomic_dir(out_dir) as tmp:
-        for name, enc in encoded.items():
-            dds.write_dds(tmp / f"{name}.dds", enc)
-        save_npz(tmp / "optimized.npz", {"group": group, "merged": merged, "remap_xy": remap_xy,
-                                         "atlas_size": np.array([w, h], np.int32),
-                                         "eps": np.float64(eps), "abs_tol": np.float64(abs_tol)})
-        report["bytes"]["dds_files"] = sum((tmp / f"{name}.dds").stat().st_size for name in TEXTURES)
-        times["write"] = time.perf_counter() - t
-        times["total"] = time.perf_counter() - t0
-        write_json(tmp / "report.json", _jsonable(report))
-    _log(progress, f"wrote {out_dir}: {report['bytes']['bc']} BC bytes "
-                   f"({report['bytes']['bc_vs_identity']:.1%} of identity), mean lighting RMSLE "
-                   f"{report['mean_rmsle_lighting']:.5f}, total {times['total']:.1f} s")
-    return report
+    stages.say(f"{bc_bytes} BC bytes ({report['bytes']['bc_vs_identity']:.1%} of identity), mean lighting "
+               f"RMSLE {report['mean_rmsle_lighting']:.5f}, total {stages.seconds['total']:.1f} s")
+    return Optimized(merged, remap_xy, np.array([w, h], np.int32), encoded, report, source="jaxlm optimize")
 
 
-def _jsonable(obj):
-    """Numpy scalars and arrays inside dicts/lists -> plain Python for json."""
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, np.generic):
-        return obj.item()
-    return obj
-
-
-def optimize_file(baked_path: str | os.PathLike, out_dir: str | os.PathLike, **options) -> dict:
-    """Load baked.npz (validated) and run `optimize` on it; options are optimize's."""
-    return optimize(load_baked(baked_path), out_dir, baked_path=str(Path(baked_path).resolve()), **options)
+def optimize_file(baked_path: str | os.PathLike, out_dir: str | os.PathLike, **options) -> Optimized:
+    """`jaxlm optimize`: Baked.load, `optimize` (options are its), then save OUT/ atomically."""
+    baked = Baked.load(baked_path)
+    baked.source = str(os.path.abspath(baked_path))
+    optimized = optimize(baked, **options)
+    optimized.save(out_dir)
+    return optimized

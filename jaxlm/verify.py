@@ -15,40 +15,24 @@ from __future__ import annotations
 
 import json
 import os
-import struct
 from pathlib import Path
 
 import numpy as np
 
-from jaxlm.errors import JaxlmError
-from jaxlm.io import N_CHANNELS, load_baked, load_npz
+from jaxlm.contracts.baked import Baked
+from jaxlm.contracts.channels import N_CHANNELS, TEXTURES, is_direction, texture_columns
+from jaxlm.contracts.dds import DIRECTION_FORMATS, HEADER_BYTES, LIGHTING_FORMATS, decode_dds, dds_format
+from jaxlm.contracts.errors import JaxlmError
+from jaxlm.contracts.files import load_npz
 from jaxlm.merge import criterion
-from jaxlm.optimize import TEXTURES, is_direction, summarize, texture_errors
+from jaxlm.optimize import summarize, texture_errors
 
-DDS_HEADER_BYTES = 4 + 124 + 20  # magic, DDS_HEADER, DDS_HEADER_DXT10
-LIGHTING_FORMATS = (95,)
-DIRECTION_FORMATS = (96, 98)
 RTOL = 1e-4  # report.json vs recomputed errors: same definitions, only summation order differs
 
 
-def dds_format(data: bytes) -> int | None:
-    """DXGI format of a DX10 DDS file, None when the header is not DX10."""
-    if len(data) < DDS_HEADER_BYTES or data[:4] != b"DDS " or data[84:88] != b"DX10":
-        return None
-    return struct.unpack_from("<I", data, 128)[0]
-
-
-def decode_dds(data: bytes, fmt: int) -> np.ndarray:
-    """Decode with imagecodecs; float32 (H, W, 3) in value space (BC7 unorm -> x*2-1)."""
-    import imagecodecs
-
-    image = imagecodecs.dds_decode(data)
-    if image.ndim == 2:
-        image = image[..., None]
-    rgb = image[..., :3]
-    if fmt == 98:
-        return rgb.astype(np.float32) / np.float32(255) * 2 - 1
-    return rgb.astype(np.float32)
+def _object(value) -> dict:
+    """A report.json member that should be an object, or {} (its checks then report it)."""
+    return value if isinstance(value, dict) else {}
 
 
 def _close(a: float, b, rtol: float = RTOL) -> bool:
@@ -76,10 +60,11 @@ def check_remap(group: np.ndarray, remap_xy: np.ndarray, n_groups: int, size) ->
     return problems
 
 
-def verify(baked_path: str | os.PathLike, out_dir: str | os.PathLike) -> list[str]:
-    """All problems found in OUT (empty when it is valid). JaxlmError when baked is unreadable."""
-    baked = load_baked(baked_path)
-    texels = baked["texels"]
+def verify(baked: Baked | str | os.PathLike, out_dir: str | os.PathLike) -> list[str]:
+    """All problems found in OUT (empty when it is valid) against a Baked or a baked.npz path.
+    JaxlmError when the baked data is unreadable or invalid."""
+    baked = baked if isinstance(baked, Baked) else Baked.load(baked)
+    texels = baked.texels
     n = len(texels)
     out = Path(out_dir)
     try:
@@ -92,6 +77,8 @@ def verify(baked_path: str | os.PathLike, out_dir: str | os.PathLike) -> list[st
         report = json.loads((out / "report.json").read_text())
     except (OSError, ValueError) as e:
         return [f"{out / 'report.json'}: unreadable ({e})"]
+    if not isinstance(report, dict):
+        return [f"{out / 'report.json'}: expected a JSON object"]
     group, merged, remap_xy, size = opt["group"], opt["merged"], opt["remap_xy"], opt["atlas_size"]
     problems = []
     if not np.issubdtype(group.dtype, np.integer) or not np.issubdtype(remap_xy.dtype, np.integer):
@@ -104,7 +91,7 @@ def verify(baked_path: str | os.PathLike, out_dir: str | os.PathLike) -> list[st
         problems.append(f"report.json: N, M = {report.get('N')}, {report.get('M')}; files hold {n}, {len(merged)}")
     try:
         violations = criterion.validate(texels, group, float(opt["eps"]), float(opt["abs_tol"]), merged=merged)
-    except JaxlmError as e:
+    except (JaxlmError, TypeError, ValueError) as e:  # a tampered eps may not even be a number
         violations = str(e)
     if violations:
         return problems + [f"merge rule: {violations}"]
@@ -117,9 +104,9 @@ def verify(baked_path: str | os.PathLike, out_dir: str | os.PathLike) -> list[st
 def _check_textures(out: Path, report: dict, texels: np.ndarray, remap_xy: np.ndarray, size) -> list[str]:
     """Decode every DDS with imagecodecs and compare formats, bytes and errors with report.json."""
     problems, found = [], {}
-    reported = report.get("textures", {})
+    reported = _object(report.get("textures"))
     w, h = (int(s) for s in size)
-    for k, name in enumerate(TEXTURES):
+    for name in TEXTURES:
         path = out / f"{name}.dds"
         try:
             data = path.read_bytes()
@@ -132,20 +119,21 @@ def _check_textures(out: Path, report: dict, texels: np.ndarray, remap_xy: np.nd
             problems.append(f"{path.name}: DXGI format {fmt}, expected one of {allowed} (DX10 header)")
             continue
         try:
-            image = decode_dds(data, fmt)
-        except Exception as e:  # imagecodecs raises its own DdsError and ValueError types
-            problems.append(f"{path.name}: imagecodecs cannot decode it ({e})")
+            image = decode_dds(data, path.name)
+        except JaxlmError as e:
+            problems.append(str(e))
             continue
         if image.shape[:2] != (h, w):
             problems.append(f"{path.name}: {image.shape[1]}x{image.shape[0]}, optimized.npz says {w}x{h}")
             continue
-        errors = texture_errors(image[remap_xy[:, 1], remap_xy[:, 0]], texels[:, 3 * k:3 * k + 3], is_direction(name))
+        errors = texture_errors(image[remap_xy[:, 1], remap_xy[:, 0]], texels[:, texture_columns(name)],
+                                is_direction(name))
         found[name] = errors
-        want = reported.get(name, {})
+        want = _object(reported.get(name))
         if want.get("format") != fmt:
             problems.append(f"{path.name}: format {fmt}, report.json says {want.get('format')}")
-        if want.get("bytes") != len(data) - DDS_HEADER_BYTES:
-            problems.append(f"{path.name}: {len(data) - DDS_HEADER_BYTES} BC bytes, report.json says {want.get('bytes')}")
+        if want.get("bytes") != len(data) - HEADER_BYTES:
+            problems.append(f"{path.name}: {len(data) - HEADER_BYTES} BC bytes, report.json says {want.get('bytes')}")
         for key, value in errors.items():
             if not _close(value, want.get(key)):
                 problems.append(f"{path.name}: {key} is {value:.6g} decoded by imagecodecs, "
@@ -154,8 +142,9 @@ def _check_textures(out: Path, report: dict, texels: np.ndarray, remap_xy: np.nd
         for key, value in summarize(found).items():
             if not _close(value, report.get(key)):
                 problems.append(f"report.json: {key} is {report.get(key)}, recomputed {value:.6g}")
-        total = sum(reported.get(t, {}).get("bytes", 0) for t in TEXTURES)
-        if report.get("bytes", {}).get("bc") != total:
-            problems.append(f"report.json: bytes.bc {report.get('bytes', {}).get('bc')} != sum of textures {total}")
+        total = sum(_object(reported.get(t)).get("bytes", 0) for t in TEXTURES)
+        reported_bc = _object(report.get("bytes")).get("bc")
+        if reported_bc != total:
+            problems.append(f"report.json: bytes.bc {reported_bc} != sum of textures {total}")
     return problems
 

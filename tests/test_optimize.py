@@ -10,9 +10,12 @@ import pytest
 
 from jaxlm.bc import decode_texture
 from jaxlm.cli import main
-from jaxlm.io import load_npz, save_npz
+from jaxlm.contracts.baked import Baked
+from jaxlm.contracts.channels import TEXTURES
+from jaxlm.contracts.files import load_npz, save_npz
+from jaxlm.contracts.optimized import Optimized
 from jaxlm.merge.synthetic import lightmap_texels
-from jaxlm.optimize import LAYOUTS, TEXTURES, identity_layout, optimize, round_up4
+from jaxlm.optimize import LAYOUTS, identity_layout, optimize, round_up4
 from jaxlm.verify import check_remap, verify
 
 
@@ -189,11 +192,29 @@ def test_unreadable_file(tmp_path, capsys):
     assert not (tmp_path / "out").exists()
 
 
-def test_library_rejects_unknown_layout(tmp_path):
-    from jaxlm.errors import JaxlmError
+def test_library_rejects_unknown_layout():
+    from jaxlm.contracts.errors import JaxlmError
     with pytest.raises(JaxlmError, match="unknown layout"):
-        optimize(small_baked(50), tmp_path / "out", layout="random")
-    assert not (tmp_path / "out").exists()
+        optimize(Baked(**small_baked(50)), layout="random")
+
+
+def test_library_optimizes_in_memory_and_saves_what_the_cli_writes(outputs, baked_file, tmp_path):
+    """optimize() writes nothing; Optimized.save writes the CLI's bytes; Optimized.load reads them back."""
+    optimized = optimize(Baked.load(baked_file), progress=False)
+    assert list(tmp_path.iterdir()) == []
+    optimized.save(tmp_path / "out")
+    for name in [f"{t}.dds" for t in TEXTURES] + ["optimized.npz"]:
+        assert (tmp_path / "out" / name).read_bytes() == (outputs["optimized"] / name).read_bytes(), name
+    loaded = Optimized.load(tmp_path / "out")
+    np.testing.assert_array_equal(loaded.remap_xy, optimized.remap_xy)
+    np.testing.assert_array_equal(loaded.textures["hq_b0"].data, optimized.textures["hq_b0"].data)
+    assert loaded.report["bytes"]["bc"] == optimized.report["bytes"]["bc"]
+
+
+def test_stage_callback_sees_every_stage():
+    seen = []
+    optimize(Baked(**small_baked(100)), progress=False, on_stage=lambda name, s: seen.append(name))
+    assert {"merge", "blocks", "encode", "decode_errors"} <= set(seen)
 
 
 def test_our_decoder_agrees_with_imagecodecs_on_output(outputs):

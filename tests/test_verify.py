@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from jaxlm.cli import main
-from jaxlm.io import save_npz
+from jaxlm.contracts.files import save_npz
 from jaxlm.verify import verify
 
 from test_optimize import small_baked

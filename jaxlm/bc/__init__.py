@@ -10,41 +10,16 @@ the GPU lay them out.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-
 import numpy as np
 
 from jaxlm.bc import bc6h, bc7
-from jaxlm.errors import JaxlmError
+from jaxlm.contracts.dds import BC6H_SF16, BC6H_UF16, BC7_UNORM, STORED_AS, EncodedTexture
+from jaxlm.contracts.errors import JaxlmError
 
-BC6H_UF16, BC6H_SF16, BC7_UNORM = 95, 96, 98
 KINDS = ("lighting", "direction")
-# name → (DXGI format, remap scale, remap offset): stored = x·scale + offset.
-DIRECTION_FORMATS = {
-    "bc7": (BC7_UNORM, 0.5, 0.5),
-    "sf16": (BC6H_SF16, 1.0, 0.0),
-    "uf16": (BC6H_UF16, 0.5, 0.5),
-}
+# name → DXGI format of the direction-map options; STORED_AS gives each one's remap.
+DIRECTION_FORMATS = {"bc7": BC7_UNORM, "sf16": BC6H_SF16, "uf16": BC6H_UF16}
 DEFAULT_DIRECTION_FORMAT = "bc7"
-
-
-@dataclass
-class EncodedTexture:
-    """A block-compressed texture.
-
-    data: uint8 (H/4·W/4·16,); dxgi_format: 95, 96 or 98; width, height: texels (multiples
-    of 4); scale, offset: stored = value·scale + offset (decode undoes it); stats: counts of
-    values replaced before encoding (see bc6h.sanitize).
-    """
-
-    data: np.ndarray
-    dxgi_format: int
-    width: int
-    height: int
-    kind: str
-    scale: float = 1.0
-    offset: float = 0.0
-    stats: dict = field(default_factory=dict)
 
 
 def image_to_blocks(image: np.ndarray) -> np.ndarray:
@@ -89,13 +64,13 @@ def encode_texture(image: np.ndarray, kind: str = "lighting", *,
         raise JaxlmError(f"encode_texture: kind must be one of {KINDS}, got {kind!r}")
     h, w = image.shape[:2]
     if kind == "lighting":
-        fmt, scale, offset, metric = BC6H_UF16, 1.0, 0.0, "log"
+        fmt, metric = BC6H_UF16, "log"
     else:
         if direction_format not in DIRECTION_FORMATS:
             raise JaxlmError(f"encode_texture: direction_format must be one of "
                              f"{tuple(DIRECTION_FORMATS)}, got {direction_format!r}")
-        fmt, scale, offset = DIRECTION_FORMATS[direction_format]
-        metric = "linear"
+        fmt, metric = DIRECTION_FORMATS[direction_format], "linear"
+    scale, offset = STORED_AS[kind, fmt]
     signed = fmt == BC6H_SF16
     # Directions are signed before any remap; lighting is unsigned.
     clean, stats = bc6h.sanitize(image, signed=kind == "direction")

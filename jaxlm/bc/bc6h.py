@@ -32,7 +32,7 @@ import optax
 from tqdm import tqdm
 
 from jaxlm.bc import layout
-from jaxlm.errors import JaxlmError
+from jaxlm.contracts.errors import JaxlmError
 
 HALF_MAX = 65504.0
 MODE11 = layout.MODES[11]

@@ -10,7 +10,7 @@ import etcpak
 import imagecodecs
 import numpy as np
 
-from jaxlm.errors import JaxlmError
+from jaxlm.contracts.errors import JaxlmError
 
 
 def _params() -> "etcpak.BC7CompressBlockParams":

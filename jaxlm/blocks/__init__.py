@@ -26,7 +26,7 @@ from jaxlm.blocks.layout import atlas_image, block_cells, remap_pixels, slot_pix
 from jaxlm.blocks.partition import BLOCK, N_COMPONENTS, median_split_order, pad_order, principal_components
 from jaxlm.blocks.refine import PassStats, refine
 from jaxlm.blocks.surrogate import error_space, total_cost
-from jaxlm.errors import JaxlmError
+from jaxlm.contracts.errors import JaxlmError
 
 METHODS = ("optimized", "sorted")
 

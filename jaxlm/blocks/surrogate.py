@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from jaxlm.io import MAPS, N_CHANNELS
+from jaxlm.contracts.channels import MAPS, N_CHANNELS
 
 N_TEXTURES = N_CHANNELS // 3  # 10: {hq,lq} x {dir,dom,b0,b1,b2}
 # Channel mask of the direction components (x, y, z of hq.dir and lq.dir).

@@ -14,7 +14,7 @@ import importlib
 import os
 import sys
 
-from jaxlm.errors import JaxlmError
+from jaxlm.contracts.errors import JaxlmError
 
 # The pipeline order: scene -> bake -> merge -> optimize -> verify -> render -> report.
 SUBCOMMANDS = ("bake", "merge", "optimize", "verify", "render", "report")

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 
-from jaxlm.errors import JaxlmError
 
 
 def register(subparsers) -> None:
@@ -48,20 +47,14 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from bake.bake import bake_scene, write_baked
-    from bake.scene import load_scene, with_settings
+    from jaxlm.bake.bake import bake
+    from jaxlm.bake.io import write_baked
 
-    if args.threads is not None and args.threads < 1:
-        raise JaxlmError(f"--threads must be at least 1, got {args.threads}")
-    scene = load_scene(args.scene)
-    scene = with_settings(scene, resolution=args.resolution, texels_per_unit=args.texels_per_unit,
-                          samples=args.samples, bounces=args.bounces, seed=args.seed,
-                          denoise=args.denoise, noise_target=args.noise_target)
-    result = bake_scene(scene, progress=not args.quiet, threads=args.threads,
-                        log=None if args.quiet else print)
-    write_baked(args.output, result, exr_dir=args.exr)
+    baked = bake(args.scene, progress=not args.quiet, threads=args.threads, log=None if args.quiet else print,
+                 resolution=args.resolution, texels_per_unit=args.texels_per_unit, samples=args.samples,
+                 bounces=args.bounces, seed=args.seed, denoise=args.denoise, noise_target=args.noise_target)
+    write_baked(args.output, baked, exr_dir=args.exr)
     if not args.quiet:
-        print(f"wrote {args.output}: {len(result.texels):,} texels, atlas "
-              f"{result.samples.atlas_size[0]}x{result.samples.atlas_size[1]}"
+        print(f"wrote {args.output}: {len(baked):,} texels, atlas {baked.atlas_size[0]}x{baked.atlas_size[1]}"
               + (f"; EXR maps in {args.exr}" if args.exr else ""))
     return 0

@@ -5,6 +5,10 @@ from __future__ import annotations
 from jaxlm.merge import DEFAULT_ABS_TOL, DEFAULT_EPS, DEFAULT_MAX_CLUSTER_SIZE, METHODS, merge_file
 from jaxlm.merge.devices import is_writer
 
+METHOD_HELP = ("fast: jitted kmeans++ + bucketed rounds (default); exact: the study's reference algorithm "
+               "(up to ~1 M texels); kmeans-exact: the study's fast method; grid: fast with buckets valid "
+               "by construction (quicker, merges less)")
+
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
@@ -15,9 +19,7 @@ def register(subparsers) -> None:
                     "`stats_json` (timings per stage, N, M, reduction).")
     p.add_argument("baked", help="input baked.npz (texels float32 (N, 30))")
     p.add_argument("-o", "--output", required=True, help="output merged.npz (written atomically)")
-    p.add_argument("--method", choices=METHODS, default="fast",
-                   help="fast: jitted kmeans++ + bucketed rounds (default); exact: the study's reference "
-                        "algorithm (up to ~1 M texels); kmeans-exact: the study's fast method")
+    p.add_argument("--method", choices=METHODS, default="fast", help=METHOD_HELP)
     add_rule_options(p)
     p.add_argument("--max-cluster-size", type=int, default=DEFAULT_MAX_CLUSTER_SIZE,
                    help=f"largest kmeans++ cluster; bigger ones are split (default {DEFAULT_MAX_CLUSTER_SIZE})")

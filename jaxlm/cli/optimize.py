@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
-from jaxlm.cli.merge import add_rule_options
-from jaxlm.optimize import LAYOUTS, MERGE_METHODS, optimize_file
+from jaxlm.cli.merge import METHOD_HELP, add_rule_options
+from jaxlm.merge import METHODS
+from jaxlm.optimize import LAYOUTS, optimize_file
 
 
 def register(subparsers) -> None:
@@ -16,8 +17,7 @@ def register(subparsers) -> None:
     p.add_argument("baked", help="baked.npz from `jaxlm bake`")
     p.add_argument("-o", "--out", required=True, help="output folder (replaced atomically)")
     add_rule_options(p)
-    p.add_argument("--method", choices=MERGE_METHODS, default="fast",
-                   help="merge method: fast (kmeans++ + buckets, jitted) or exact (the reference)")
+    p.add_argument("--method", choices=METHODS, default="fast", help=f"merge method: {METHOD_HELP}")
     p.add_argument("--layout", choices=LAYOUTS, default="optimized",
                    help="optimized: blocks chosen to minimize BC error; sorted: merged texels in "
                         "group order; identity: no merge, texels at their baked pixels (baseline)")

@@ -5,40 +5,34 @@
   parallel jitted rounds (fast.py); the default, for up to 12 M+ texels.
 - "exact": the study's greedy merge on per-channel sorted arrays (exact.py), the reference.
 - "kmeans-exact": the study's fast method, kmeans++ clusters then the exact merge per
-  cluster (for comparison in benchmarks/merge.py).
-Every method's output is validated against the rule (criterion.py) before it is returned.
-`merge_file(baked, output, ...)` is the `jaxlm merge` stage: read, merge, write; with a
-coordinator it runs as one of several jax.distributed processes (devices.py).
+  cluster (for comparison in benchmarks/merge.py);
+- "grid": the fast merge with buckets that are valid by construction (cell width <= 1 in
+  the rule's log space), so its rounds never reject a candidate (a faster, coarser front).
+Every method's output is validated against the rule (criterion.py) before it is returned,
+as a `jaxlm.contracts.merged.Merged`. `merge_file(baked, output, ...)` is the `jaxlm merge`
+stage: read, merge, write; with a coordinator it runs as one of several jax.distributed
+processes (devices.py).
 """
 
 from __future__ import annotations
 
-import json
 import time
-from dataclasses import dataclass, field
 
 import numpy as np
 from tqdm import tqdm
 
-from jaxlm.errors import JaxlmError
-from jaxlm.io import check_finite, load_baked, save_npz
+from jaxlm.contracts.baked import Baked
+from jaxlm.contracts.errors import JaxlmError
+from jaxlm.contracts.files import check_finite
+from jaxlm.contracts.merged import Merged
 from jaxlm.merge import criterion, devices, exact, fast, kmeans
 from jaxlm.merge.criterion import DEFAULT_ABS_TOL, DEFAULT_EPS
 
-METHODS = ("fast", "exact", "kmeans-exact")
+METHODS = ("fast", "exact", "kmeans-exact", "grid")   # the one list: CLI, optimize, studies
 DEFAULT_MAX_CLUSTER_SIZE = 100_000  # the study's cluster cap
+GRID_PASSES = tuple((fast.grid.VALID_WIDTH, 1) for _ in range(4))
 
-__all__ = ["merge", "merge_file", "MergeResult", "METHODS", "DEFAULT_EPS", "DEFAULT_ABS_TOL", "DEFAULT_MAX_CLUSTER_SIZE"]
-
-
-@dataclass
-class MergeResult:
-    """group int32 (N,): index into merged per input texel; merged float32 (M, C): group means;
-    stats: N, M, reduction (1 - M/N), method, parameters, timings per stage in s, counters."""
-
-    group: np.ndarray
-    merged: np.ndarray
-    stats: dict = field(default_factory=dict)
+__all__ = ["merge", "merge_file", "Merged", "METHODS", "DEFAULT_EPS", "DEFAULT_ABS_TOL", "DEFAULT_MAX_CLUSTER_SIZE"]
 
 
 def check_texels(texels) -> np.ndarray:
@@ -79,18 +73,28 @@ def kmeans_exact_merge(texels: np.ndarray, *, eps: float, abs_tol: float, seed: 
     return criterion.compact(group)
 
 
-def merge(texels, *, method: str = "fast", eps: float = DEFAULT_EPS, abs_tol: float = DEFAULT_ABS_TOL,
-          seed: int = 0, max_cluster_size: int = DEFAULT_MAX_CLUSTER_SIZE, progress: bool = True) -> MergeResult:
-    """Merge texels float32 (N, C) into groups that satisfy the rule; see the module docstring.
-
-    Same input and seed give the same bytes. Raises JaxlmError for bad texels or options.
-    """
+def check_options(method: str, eps: float, abs_tol: float, seed: int,
+                  max_cluster_size: int = DEFAULT_MAX_CLUSTER_SIZE) -> tuple[float, float]:
+    """Validate the merge options (JaxlmError naming the bad one); returns (eps, abs_tol)."""
     eps, abs_tol = criterion.check_params(eps, abs_tol)
     if method not in METHODS:
         raise JaxlmError(f"unknown merge method '{method}' (choose from {', '.join(METHODS)})")
     if int(max_cluster_size) < 1:
         raise JaxlmError(f"max_cluster_size must be >= 1, got {max_cluster_size}")
-    texels = check_texels(texels)
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= seed < 2 ** 32:
+        raise JaxlmError(f"seed must be an integer in [0, 2**32), got {seed!r}")
+    return eps, abs_tol
+
+
+def merge(texels, *, method: str = "fast", eps: float = DEFAULT_EPS, abs_tol: float = DEFAULT_ABS_TOL,
+          seed: int = 0, max_cluster_size: int = DEFAULT_MAX_CLUSTER_SIZE, progress: bool = True) -> Merged:
+    """Merge texels float32 (N, C) (or a Baked's) into groups that satisfy the rule; see the
+    module docstring.
+
+    Same input and seed give the same bytes. Raises JaxlmError for bad texels or options.
+    """
+    eps, abs_tol = check_options(method, eps, abs_tol, seed, max_cluster_size)
+    texels = check_texels(texels.texels if isinstance(texels, Baked) else texels)
     n = len(texels)
     stats = {"method": method, "eps": eps, "abs_tol": abs_tol, "seed": int(seed), "timings": {}}
     start = time.perf_counter()
@@ -99,9 +103,10 @@ def merge(texels, *, method: str = "fast", eps: float = DEFAULT_EPS, abs_tol: fl
         t = time.perf_counter()
         group = exact.exact_merge(texels, eps=eps, abs_tol=abs_tol, seed=seed, progress=progress)
         stats["timings"]["exact"] = time.perf_counter() - t
-    elif method == "fast":
+    elif method in ("fast", "grid"):
+        passes = GRID_PASSES if method == "grid" else fast.DEFAULT_PASSES
         group, means = fast.fast_merge(texels, eps=eps, abs_tol=abs_tol, seed=seed, max_cluster_size=int(max_cluster_size),
-                                progress=progress, stats=stats)
+                                       passes=passes, progress=progress, stats=stats)
     else:
         group = kmeans_exact_merge(texels, eps=eps, abs_tol=abs_tol, seed=seed, max_cluster_size=int(max_cluster_size),
                                    progress=progress, stats=stats)
@@ -113,13 +118,14 @@ def merge(texels, *, method: str = "fast", eps: float = DEFAULT_EPS, abs_tol: fl
     stats["timings"]["total"] = time.perf_counter() - start
     m = len(merged)
     stats.update(N=n, M=m, reduction=(1.0 - m / n) if n else 0.0)
-    return MergeResult(group.astype(np.int32), merged.reshape(m, texels.shape[1]), stats)
+    return Merged(group.astype(np.int32), merged.reshape(m, texels.shape[1]), eps, abs_tol, stats,
+                  source=f"the {method} merge")
 
 
 def merge_file(baked: str, output: str, *, method: str = "fast", eps: float = DEFAULT_EPS,
                abs_tol: float = DEFAULT_ABS_TOL, seed: int = 0, max_cluster_size: int = DEFAULT_MAX_CLUSTER_SIZE,
                coordinator: str | None = None, num_processes: int = 1, process_id: int = 0,
-               progress: bool = True) -> MergeResult:
+               progress: bool = True) -> Merged:
     """Merge the texels of a baked.npz and write merged.npz (group, merged, eps, abs_tol, stats_json).
 
     With a coordinator HOST:PORT this process joins a jax.distributed cluster of
@@ -127,13 +133,12 @@ def merge_file(baked: str, output: str, *, method: str = "fast", eps: float = DE
     the same merge over the devices of all of them, and process 0 alone writes `output`
     (atomically). Returns the result (the same in every process).
     """
-    eps, abs_tol = criterion.check_params(eps, abs_tol)  # before reading a big file
+    eps, abs_tol = check_options(method, eps, abs_tol, seed, max_cluster_size)  # before reading a big file
     devices.initialize(coordinator, num_processes, process_id)
-    result = merge(load_baked(baked)["texels"], method=method, eps=eps, abs_tol=abs_tol, seed=seed,
+    result = merge(Baked.load(baked), method=method, eps=eps, abs_tol=abs_tol, seed=seed,
                    max_cluster_size=max_cluster_size, progress=progress and devices.is_writer())
     stats = result.stats
     stats["processes"] = int(num_processes)
     if devices.is_writer():
-        save_npz(output, {"group": result.group, "merged": result.merged, "eps": np.float64(stats["eps"]),
-                          "abs_tol": np.float64(stats["abs_tol"]), "stats_json": json.dumps(stats)})
+        result.save(output)
     return result

@@ -34,7 +34,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from jaxlm.errors import JaxlmError
+from jaxlm.contracts.errors import JaxlmError
 
 DEFAULT_EPS = 0.01
 DEFAULT_ABS_TOL = 1e-3

@@ -17,7 +17,7 @@ import jax
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 
-from jaxlm.errors import JaxlmError
+from jaxlm.contracts.errors import JaxlmError
 
 
 def initialize(coordinator: str | None, num_processes: int = 1, process_id: int = 0) -> None:

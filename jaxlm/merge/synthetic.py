@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from jaxlm.io import N_CHANNELS
+from jaxlm.contracts.channels import N_CHANNELS
 
 _BASIS = np.array([[np.sqrt(2 / 3), 0.0, 1 / np.sqrt(3)],
                    [-1 / np.sqrt(6), 1 / np.sqrt(2), 1 / np.sqrt(3)],

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from bake.adaptive import sample_adaptively
-from jaxlm.errors import JaxlmError
+from jaxlm.bake.adaptive import sample_adaptively
+from jaxlm.contracts.errors import JaxlmError
 
 
 def synthetic(mu, sigma, max_rounds=200, seed=0):
@@ -72,10 +72,10 @@ def test_bad_noise_target_raises(target):
 
 @pytest.fixture(scope="module")
 def cornell_small():
-    from bake.raster import rasterize
-    from bake.scene import cornell_dict, scene_from_dict
-    from bake.trace import Tracer
-    from bake.unwrap import unwrap
+    from jaxlm.bake.raster import rasterize
+    from jaxlm.bake.scene import cornell_dict, scene_from_dict
+    from jaxlm.bake.trace import Tracer
+    from jaxlm.bake.unwrap import unwrap
 
     d = cornell_dict()
     d["lights"].append({"type": "sky", "radiance": [0.4, 0.5, 0.6]})
@@ -87,8 +87,8 @@ def cornell_small():
 
 
 def test_adaptive_bake_spends_less_where_quiet_and_agrees_with_fixed(cornell_small):
-    from bake.adaptive import compute_lighting_adaptive
-    from bake.lighting import compute_lighting
+    from jaxlm.bake.adaptive import compute_lighting_adaptive
+    from jaxlm.bake.lighting import compute_lighting
 
     scene, tracer, samples = cornell_small
     lines = []
@@ -110,8 +110,8 @@ def test_adaptive_bake_spends_less_where_quiet_and_agrees_with_fixed(cornell_sma
 
 
 def test_bake_noise_target_setting_runs_adaptive_and_prints_the_spend():
-    from bake.bake import bake_scene
-    from bake.scene import cornell_dict, scene_from_dict
+    from jaxlm.bake.bake import bake_scene
+    from jaxlm.bake.scene import cornell_dict, scene_from_dict
 
     d = cornell_dict()
     d["bake"].update(resolution=32, samples=64, noise_target=0.5)

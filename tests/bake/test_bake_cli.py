@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from jaxlm.cli import main
-from jaxlm.io import CHANNELS, load_baked
+from jaxlm.contracts.channels import CHANNELS
+from jaxlm.contracts.baked import Baked
 
 FAST = ["--resolution", "48", "--samples", "4", "--bounces", "1", "--no-denoise", "--quiet"]
 
@@ -21,7 +22,7 @@ def cornell_bake(tmp_path_factory):
 
 def test_cornell_bake_writes_the_contract(cornell_bake):
     out, _ = cornell_bake
-    d = load_baked(out)
+    d = Baked.load(out).arrays()
     n = len(d["texels"])
     expect = {
         "texels": (np.float32, (n, 30)), "position": (np.float32, (n, 3)),
@@ -70,7 +71,7 @@ def test_exr_maps_hold_the_texels_in_atlas_layout(cornell_bake):
     import OpenEXR
 
     out, exr = cornell_bake
-    d = load_baked(out)
+    d = Baked.load(out).arrays()
     names = sorted(p.name for p in exr.iterdir())
     assert names == sorted(f"{c}_{m}.exr" for c in ("hq", "lq") for m in ("dir", "dom", "b0", "b1", "b2"))
     with OpenEXR.File(str(exr / "lq_b1.exr")) as f:
@@ -91,16 +92,16 @@ def test_same_seed_same_bytes(tmp_path):
     args = ["--resolution", "32", "--samples", "2", "--bounces", "1", "--no-denoise", "--quiet", "--seed", "3"]
     assert main(["bake", "cornell", "-o", str(a), *args]) == 0
     assert main(["bake", "cornell", "-o", str(b), *args, "--threads", "1"]) == 0
-    assert load_baked(a)["texels"].tobytes() == load_baked(b)["texels"].tobytes()
+    assert Baked.load(a).texels.tobytes() == Baked.load(b).texels.tobytes()
 
 
 def test_interrupted_bake_leaves_no_output(tmp_path, monkeypatch, capsys):
-    import bake.bake
+    import jaxlm.bake.bake
 
     def interrupt(*args, **kwargs):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(bake.bake, "compute_lighting", interrupt)
+    monkeypatch.setattr(jaxlm.bake.bake, "compute_lighting", interrupt)
     out = tmp_path / "baked.npz"
     assert main(["bake", "cornell", "-o", str(out), "--exr", str(tmp_path / "exr"), *FAST]) == 130
     assert list(tmp_path.iterdir()) == []
@@ -108,12 +109,12 @@ def test_interrupted_bake_leaves_no_output(tmp_path, monkeypatch, capsys):
 
 
 def test_failing_write_leaves_no_output(tmp_path, monkeypatch):
-    import bake.io
+    import jaxlm.bake.io
 
     def broken(*args, **kwargs):
         raise OSError("disk full")
 
-    monkeypatch.setattr(bake.io, "write_exr_maps", broken)
+    monkeypatch.setattr(jaxlm.bake.io, "write_exr_maps", broken)
     with pytest.raises(OSError):
         main(["bake", "cornell", "-o", str(tmp_path / "baked.npz"), "--exr", str(tmp_path / "exr"), *FAST])
     assert list(tmp_path.iterdir()) == []
@@ -134,7 +135,7 @@ def test_help_documents_every_option(capsys):
     (["--resolution", "0"], "bake.resolution: must be positive"),
     (["--samples", "0"], "bake.samples: must be positive"),
     (["--bounces", "-1"], "bake.bounces: must be >= 0"),
-    (["--threads", "0"], "--threads must be at least 1"),
+    (["--threads", "0"], "threads must be at least 1"),
     (["--noise-target", "0"], "bake.noise_target: must be positive"),
     (["--noise-target", "-0.01"], "bake.noise_target: must be positive"),
     (["--noise-target", "nan"], "bake.noise_target: expected a number"),
@@ -155,9 +156,9 @@ def test_noise_target_option_samples_adaptively_and_prints_the_spend(tmp_path, c
              if line.startswith("adaptive sampling:")]
     assert len(spend) == 1 and "per texel (cap 256" in spend[0]
     total = int(spend[0].split()[2])
-    texels = len(load_baked(out)["texels"])
+    texels = len(Baked.load(out))
     assert 64 * texels <= total < 256 * texels    # >= MIN_ROUNDS rounds of 16, < the fixed budget
-    assert json.loads(str(load_baked(out)["scene_json"]))["bake"]["noise_target"] == 0.5
+    assert json.loads(Baked.load(out).scene_json)["bake"]["noise_target"] == 0.5
 
 
 @pytest.mark.slow
@@ -170,6 +171,6 @@ def test_monastery_direct_bake(monastery_obj, tmp_path):
         "bake": {"resolution": 1024, "bounces": 0}}))
     out = tmp_path / "baked.npz"
     assert main(["bake", str(scene), "-o", str(out), "--quiet"]) == 0
-    d = load_baked(out)
+    d = Baked.load(out).arrays()
     assert tuple(d["atlas_size"]) == (1024, 1024) and len(d["texels"]) > 100_000
     assert d["texels"][:, 9:12].max() > 0

@@ -1,13 +1,13 @@
-"""bake.kernels' delta-pass loops: the same rays and visibility as the per-light loop, Tracer.offset
+"""jaxlm.bake.kernels' delta-pass loops: the same rays and visibility as the per-light loop, Tracer.offset
 and Tracer.occluded, and a delta pass whose bytes do not depend on chunking, threads or black
 lights."""
 
 import numpy as np
 
-from bake import kernels, lighting
-from bake.lighting import compute_lighting
-from bake.trace import Tracer
-from jaxlm.io import CHANNELS
+from jaxlm.bake import kernels, lighting
+from jaxlm.bake.lighting import compute_lighting
+from jaxlm.bake.trace import Tracer
+from jaxlm.contracts.channels import CHANNELS
 from lighting_scenes import grid_samples, make_scene, merge, point, quad, sun
 
 

@@ -1,10 +1,10 @@
-"""bake.indirect: one-bounce light from a lit ceiling, escapes, determinism."""
+"""jaxlm.bake.indirect: one-bounce light from a lit ceiling, escapes, determinism."""
 
 import numpy as np
 
-from bake.lighting import compute_lighting
-from bake.types import BakeSettings, Scene
-from jaxlm.io import CHANNELS
+from jaxlm.bake.lighting import compute_lighting
+from jaxlm.bake.types import BakeSettings, Scene
+from jaxlm.contracts.channels import CHANNELS
 from lighting_scenes import RNM, grid_samples, make_scene, quad, sky, sun
 
 

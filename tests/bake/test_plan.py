@@ -1,10 +1,10 @@
-"""bake.plan and the ray-count rule: only the effects the scene calls for, each light once."""
+"""jaxlm.bake.plan and the ray-count rule: only the effects the scene calls for, each light once."""
 
 import numpy as np
 
-from bake.lighting import compute_lighting
-from bake.plan import make_plan
-from jaxlm.io import CHANNELS
+from jaxlm.bake.lighting import compute_lighting
+from jaxlm.bake.plan import make_plan
+from jaxlm.contracts.channels import CHANNELS
 from lighting_scenes import grid_samples, make_scene, point, rect, sky, sun
 
 HQ = slice(0, 15)

@@ -1,8 +1,8 @@
-"""bake.trace: embreex queries, origin offsets, ray counts, threads."""
+"""jaxlm.bake.trace: embreex queries, origin offsets, ray counts, threads."""
 
 import numpy as np
 
-from bake.trace import Tracer, raw_occlusion_rate
+from jaxlm.bake.trace import Tracer, raw_occlusion_rate
 from lighting_scenes import box, merge, quad
 
 

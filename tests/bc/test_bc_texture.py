@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 
 from jaxlm import bc
-from jaxlm.bc import dds
+from jaxlm.contracts import dds
 from jaxlm.bc.synthetic import direction_image, lighting_image
-from jaxlm.errors import JaxlmError
+from jaxlm.contracts.errors import JaxlmError
 
 
 def test_image_blocks_round_trip_and_order():
@@ -48,7 +48,7 @@ def test_lighting_texture(images, tmp_path):
 def test_direction_texture_each_format(images, fmt, tmp_path):
     _, direction = images
     enc = bc.encode_texture(direction, "direction", direction_format=fmt)
-    assert enc.dxgi_format == bc.DIRECTION_FORMATS[fmt][0]
+    assert enc.dxgi_format == bc.DIRECTION_FORMATS[fmt]
     dec = bc.decode_texture(enc)
     assert np.sqrt(np.mean((dec - direction) ** 2)) < 0.05  # decoding undid the remap
     path = tmp_path / "hq_dir.dds"

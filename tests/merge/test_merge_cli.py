@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from jaxlm.cli import main
-from jaxlm.io import save_npz
+from jaxlm.contracts.files import save_npz
 from jaxlm.merge import criterion
 from jaxlm.merge.synthetic import lightmap_texels
 

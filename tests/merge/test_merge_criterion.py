@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from jaxlm.errors import JaxlmError
+from jaxlm.contracts.errors import JaxlmError
 from jaxlm.merge import criterion
 
 

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
-from jaxlm.errors import JaxlmError
+from jaxlm.contracts.errors import JaxlmError
 from jaxlm.merge import METHODS, criterion, merge
 from jaxlm.merge.synthetic import lightmap_texels
 

@@ -1,4 +1,4 @@
-"""File contracts and atomic writes.
+"""Atomic writes and validated npz reads.
 
 Every output goes to a temporary file beside its target and is renamed into place only when
 complete, so an interrupted run never leaves a half-written file.
@@ -11,19 +11,12 @@ import json
 import os
 import shutil
 import tempfile
-import zipfile
 from pathlib import Path
 from typing import Iterator, Mapping
 
 import numpy as np
 
-from jaxlm.errors import JaxlmError
-
-CONFIGS = ("hq", "lq")
-MAPS = ("dir", "dom", "b0", "b1", "b2")
-CHANNELS = tuple(f"{c}.{m}.{x}" for c in CONFIGS for m in MAPS
-                 for x in (("x", "y", "z") if m == "dir" else ("r", "g", "b")))
-N_CHANNELS = len(CHANNELS)  # 30
+from jaxlm.contracts.errors import JaxlmError
 
 _UMASK = os.umask(0)
 os.umask(_UMASK)
@@ -94,8 +87,8 @@ def load_npz(path: str | os.PathLike, required: Mapping[str, tuple]) -> dict[str
     try:
         with np.load(path, allow_pickle=False) as f:
             data = {k: f[k] for k in f.files}
-    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as e:
-        raise JaxlmError(f"{path}: not a readable .npz file ({e})") from None
+    except Exception as e:  # zipfile, numpy's format reader and zlib raise many kinds
+        raise JaxlmError(f"{path}: not a readable .npz file ({type(e).__name__}: {e})") from None
     for key, shape in required.items():
         if key not in data:
             raise JaxlmError(f"{path}: missing key '{key}'")
@@ -103,18 +96,6 @@ def load_npz(path: str | os.PathLike, required: Mapping[str, tuple]) -> dict[str
         if len(arr.shape) != len(shape) or any(s is not None and s != a for s, a in zip(shape, arr.shape)):
             want = "(" + ", ".join("N" if s is None else str(s) for s in shape) + ")"
             raise JaxlmError(f"{path}: key '{key}' has shape {arr.shape}, expected {want}")
-    return data
-
-
-def load_baked(path: str | os.PathLike) -> dict[str, np.ndarray]:
-    """Load a baked.npz and validate the texel contract (shapes, dtype, finiteness)."""
-    data = load_npz(path, {"texels": (None, N_CHANNELS), "texel_xy": (None, 2), "atlas_size": (2,)})
-    texels = data["texels"]
-    if texels.dtype != np.float32:
-        raise JaxlmError(f"{path}: 'texels' has dtype {texels.dtype}, expected float32")
-    if len(data["texel_xy"]) != len(texels):
-        raise JaxlmError(f"{path}: 'texel_xy' has {len(data['texel_xy'])} rows, 'texels' has {len(texels)}")
-    check_finite(texels, f"{path}: 'texels'")
     return data
 
 

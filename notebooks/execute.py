@@ -3,7 +3,8 @@
     python notebooks/execute.py notebooks/accuracy_vs_time.ipynb --size full \
         -o notebooks/results/accuracy_vs_time.full.ipynb
 
-The full size is heavy: run it as `flock /tmp/jaxlm-heavy.lock python notebooks/execute.py ...`
+At full size the notebooks read the benchmark data (jaxlm.studies.data.bench_data(), made by
+`python -m benchmarks.data`). The full size is heavy: run it as `flock /tmp/jaxlm-heavy.lock python notebooks/execute.py ...`
 (accuracy_vs_time takes the lock itself at full size: run that one without flock). The copy
 records the size, the wall time, the git commit and the date in its metadata ("jaxlm_run").
 The copy is written atomically; a failed run still writes it, up to the cell that failed (its
@@ -23,6 +24,8 @@ from pathlib import Path
 import nbformat
 from nbclient import NotebookClient
 from nbclient.exceptions import CellExecutionError
+
+from jaxlm.contracts.files import atomic_path
 
 
 def execute(path: Path, size: str, timeout: float | None = None):
@@ -58,8 +61,6 @@ def main() -> int:
     p.add_argument("-o", "--output", type=Path, required=True, help="the executed copy")
     p.add_argument("--timeout", type=float, default=None, help="seconds per cell (default: none)")
     args = p.parse_args()
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-    from jaxlm.io import atomic_path
 
     try:
         nb, failed = execute(args.notebook.resolve(), args.size, args.timeout), False

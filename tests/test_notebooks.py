@@ -7,7 +7,8 @@ are kept in git without outputs.
 
 from __future__ import annotations
 
-import importlib.util
+import subprocess
+import sys
 from pathlib import Path
 
 import nbformat
@@ -15,14 +16,6 @@ import pytest
 
 NOTEBOOKS = Path(__file__).resolve().parents[1] / "notebooks"
 NAMES = ("merge_criteria.ipynb", "accuracy_vs_time.ipynb")
-
-
-def load_execute():
-    """notebooks/execute.py's execute (notebooks/ is not a package)."""
-    spec = importlib.util.spec_from_file_location("notebooks_execute", NOTEBOOKS / "execute.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module.execute
 
 
 @pytest.mark.parametrize("name", NAMES)
@@ -36,8 +29,14 @@ def test_notebook_is_stored_without_outputs(name):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", NAMES)
-def test_notebook_runs_on_small_data(name):
-    nb = load_execute()(NOTEBOOKS / name, "small", timeout=300)
+def test_notebook_runs_on_small_data(name, tmp_path):
+    """notebooks/execute.py, as run by hand, at small size: every cell runs without error."""
+    executed = tmp_path / name
+    run = subprocess.run([sys.executable, str(NOTEBOOKS / "execute.py"), str(NOTEBOOKS / name),
+                          "--size", "small", "--timeout", "300", "-o", str(executed)],
+                         capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr[-3000:]
+    nb = nbformat.read(executed, as_version=4)
     assert nb.metadata["jaxlm_run"]["size"] == "small"
     errors = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs
               if o.output_type == "error"]

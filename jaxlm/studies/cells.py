@@ -1,22 +1,18 @@
-"""Statistics behind notebooks/merge_criteria.ipynb: the study's 4×4-cell histograms
-(Figs. 4–7), the threshold experiment, direction criteria and merge sweeps.
+"""Statistics of 4×4 atlas cells: the study's histograms (Figs. 4–7), the threshold
+experiment and the direction criteria behind notebooks/merge_criteria.ipynb.
 
-Library code so the notebook stays short and tests can check every number it shows.
 A "cell" is a 4×4 block of the baked atlas: the neighbourhood a merge criterion would judge.
 """
 
 from __future__ import annotations
 
-import os
-import time
 from dataclasses import dataclass
-from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
-from jaxlm.io import CONFIGS, MAPS, load_baked
-from jaxlm.render import Camera, View, auto_exposure, channel_slice, default_camera, tonemap, view_lighting
+from jaxlm.contracts.baked import Baked
+from jaxlm.contracts.channels import CONFIGS, MAPS, N_CHANNELS, map_columns
+from jaxlm.studies.view_error import REL_FLOOR
 
 STATISTICS = {
     "std": "(a) standard deviation (worst channel)",
@@ -24,15 +20,14 @@ STATISTICS = {
     "mean_rel_dev_pct": "(c) mean relative deviation, %",
     "max_rel_dev_mapped": "(d) maximum relative deviation r, as r/(r+1)",
 }
-REL_FLOOR = 1e-6   # denominators below this count as this: no 0/0 for unlit channels
 
 
 def columns(maps: tuple[str, ...], configs: tuple[str, ...] = CONFIGS) -> np.ndarray:
     """int (K,) texel columns of `maps` (names from MAPS) in each config."""
-    return np.concatenate([np.arange(30)[channel_slice(c, m)] for c in configs for m in maps])
+    return np.concatenate([np.arange(N_CHANNELS)[map_columns(c, m)] for c in configs for m in maps])
 
 
-LIGHTING = columns(MAPS[1:])   # dom, b0, b1, b2 of hq and lq: 24 columns
+LIGHTING_COLUMNS = columns(MAPS[1:])   # dom, b0, b1, b2 of hq and lq: 24 columns
 
 
 @dataclass(frozen=True)
@@ -79,8 +74,8 @@ def deviations(values: np.ndarray, cells: Cells) -> tuple[np.ndarray, np.ndarray
 def cell_statistics(values: np.ndarray, cells: Cells) -> dict[str, np.ndarray]:
     """The study's four statistics per cell, float64 (C,) each (keys of STATISTICS).
 
-    values: float (N, K), e.g. texels[:, LIGHTING]. Per cell with mean m over its members:
-    std = max over channels of sqrt(mean (x−m)²); max_sq_dev = max (x−m)²;
+    values: float (N, K), e.g. texels[:, LIGHTING_COLUMNS]. Per cell with mean m over its
+    members: std = max over channels of sqrt(mean (x−m)²); max_sq_dev = max (x−m)²;
     mean_rel_dev_pct = 100·mean |x−m|/|m|; max_rel_dev_mapped = r/(r+1), r = max |x−m|/|m|.
     """
     dev, rel = deviations(values, cells)
@@ -92,6 +87,12 @@ def cell_statistics(values: np.ndarray, cells: Cells) -> dict[str, np.ndarray]:
         "mean_rel_dev_pct": 100 * np.add.reduceat(rel.mean(axis=1), cells.start) / cells.count,
         "max_rel_dev_mapped": r / (r + 1),
     }
+
+
+def lighting_cell_statistics(baked: Baked) -> tuple[Cells, dict[str, np.ndarray]]:
+    """A bake's 4×4 cells and the four statistics of their lighting (LIGHTING_COLUMNS)."""
+    cells = atlas_cells(baked.texel_xy)
+    return cells, cell_statistics(baked.texels[:, LIGHTING_COLUMNS], cells)
 
 
 def varied_cells(stats: dict[str, np.ndarray], cells: Cells) -> np.ndarray:
@@ -165,7 +166,6 @@ def binned_fraction(x: np.ndarray, flag: np.ndarray, edges: np.ndarray) -> np.nd
     return np.where(total > 0, hits / np.maximum(total, 1), np.nan)
 
 
-# ----------------------------------------------------------------------------- directions
 def direction_cell_errors(texels: np.ndarray, cells: Cells, config: str = "hq",
                           eps: float = 0.01, abs_tol: float = 1e-3) -> dict[str, np.ndarray]:
     """Per cell (C,): the direction map judged two ways.
@@ -177,7 +177,7 @@ def direction_cell_errors(texels: np.ndarray, cells: Cells, config: str = "hq",
     """
     from jaxlm.merge.criterion import excess_ratio, members_ok
 
-    d = texels[:, channel_slice(config, "dir")]
+    d = texels[:, map_columns(config, "dir")]
     mean = np.repeat(cell_means(d, cells), cells.count, axis=0)
     members = d[cells.order].astype(np.float64)
     unit_mean = mean / np.maximum(np.linalg.norm(mean, axis=1, keepdims=True), 1e-30)
@@ -189,129 +189,3 @@ def direction_cell_errors(texels: np.ndarray, cells: Cells, config: str = "hq",
     return {"component_ok": ok, "component_excess": component_excess,
             "lit": np.logical_and.reduceat(lit, cells.start),
             "max_angle_deg": np.maximum.reduceat(angle, cells.start)}
-
-
-# ----------------------------------------------------------------------------- views and sweeps
-def log_difference(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """float64 (P,): max over RGB of |log2(a+1) − log2(b+1)| for float (P, 3) lighting."""
-    return np.abs(np.log2(np.maximum(a, 0).astype(np.float64) + 1)
-                  - np.log2(np.maximum(b, 0).astype(np.float64) + 1)).max(axis=1)
-
-
-def error_image(view: View, error: np.ndarray, vmax: float) -> np.ndarray:
-    """float (H, W) image of per-pixel `error` (P,) over the hit pixels, NaN on misses,
-    clipped to vmax (for imshow with a colormap)."""
-    image = np.full(view.texel.shape, np.nan)
-    image[view.hit] = np.minimum(error, vmax)
-    return image
-
-
-def level_difference(a: np.ndarray, b: np.ndarray, exposure: float) -> np.ndarray:
-    """int (P,): the largest 8-bit difference over RGB between lighting a and b (float (P, 3))
-    tone-mapped with the same exposure: what a viewer of the renders sees."""
-    return np.abs(tonemap(a, exposure).astype(np.int16) - tonemap(b, exposure)).max(axis=1)
-
-
-VISIBLE_LEVELS = 2   # a pixel differing by more than this many 8-bit levels counts as visible
-
-
-def relative_difference(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """float64 (P,): max over RGB of |a − b| / max(|b|, REL_FLOOR): the error a viewer sees
-    once exposure (or adaptation) brings the region up, dark or bright alike."""
-    a, b = a.astype(np.float64), b.astype(np.float64)
-    return (np.abs(a - b) / np.maximum(np.abs(b), REL_FLOOR)).max(axis=1)
-
-
-@dataclass(frozen=True)
-class SweepPoint:
-    """One merge run: its parameters, the result size and wall time, and the view error."""
-
-    eps: float
-    abs_tol: float
-    n: int
-    m: int
-    seconds: float
-    mean_error: float    # mean per-pixel log2 error of the merged view
-    p99_error: float     # its 99th percentile
-    visible_pct: float   # % of pixels more than VISIBLE_LEVELS 8-bit levels off
-
-    @property
-    def reduction(self) -> float:
-        return 1 - self.m / self.n if self.n else 0.0
-
-
-def merge_sweep(texels: np.ndarray, settings: list[tuple[float, float]],
-                merge: Callable[..., np.ndarray], *, view: View | None = None,
-                baked: dict | None = None, seed: int = 0) -> list[SweepPoint]:
-    """Run `merge(texels, eps=, abs_tol=, seed=)` → group int (N,) for each (eps, abs_tol)
-    and measure reduction, time and (given a view and its baked dict) the view error of the
-    texels replaced by their group means."""
-    from jaxlm.merge.criterion import group_means
-
-    points = []
-    if view is not None:
-        base = view_lighting(view, baked, baked["texels"])
-        exposure = auto_exposure(base)
-    for eps, abs_tol in settings:
-        start = time.perf_counter()
-        group = np.asarray(merge(texels, eps=eps, abs_tol=abs_tol, seed=seed))
-        seconds = time.perf_counter() - start
-        m = int(group.max()) + 1 if len(group) else 0
-        error, visible = np.zeros(1), np.zeros(1, bool)
-        if view is not None:
-            lit = view_lighting(view, baked, group_means(texels, group, m).astype(np.float32)[group])
-            error = log_difference(lit, base)
-            visible = level_difference(lit, base, exposure) > VISIBLE_LEVELS
-        points.append(SweepPoint(eps, abs_tol, len(texels), m, seconds, float(error.mean()),
-                                 float(np.percentile(error, 99)), 100 * float(visible.mean())))
-    return points
-
-
-def merge_function(method: str) -> Callable[..., np.ndarray]:
-    """merge(texels, eps=, abs_tol=, seed=) -> group int32 (N,) with jaxlm.merge.merge."""
-    from jaxlm.merge import merge
-
-    return lambda texels, **kw: merge(texels, method=method, progress=False, **kw).group
-
-
-# ----------------------------------------------------------------------------- data
-BENCH_DATA = Path(os.environ.get("JAXLM_BENCH_DATA", Path(__file__).resolve().parents[2] / "bench_data"))
-CORNELL_RESOLUTION = {"small": 64, "full": 256}
-MONASTERY_FILES = {"small": (), "full": ("monastery_1024.npz", "monastery_512.npz")}
-
-
-# Views for the study: the monastery's courtyard (the automatic camera shows the whole level
-# from far above, too small to judge texels by).
-STUDY_CAMERAS = {"monastery": Camera(eye=(28.0, 22.0, 34.0), target=(0.0, 4.0, 0.0), fov_deg=55.0)}
-
-
-def study_camera(name: str, baked: dict, size: tuple[int, int]) -> Camera:
-    """The camera of data set `name`: STUDY_CAMERAS, else render's default for the scene."""
-    return STUDY_CAMERAS.get(name) or default_camera(baked, size)
-
-
-def check_size(size: str) -> str:
-    if size not in CORNELL_RESOLUTION:
-        raise ValueError(f"notebook size {size!r} is not one of {tuple(CORNELL_RESOLUTION)}")
-    return size
-
-
-def bake_cornell(resolution: int) -> dict:
-    """The built-in Cornell box baked now at `resolution`², as a baked.npz dict."""
-    from bake.bake import bake_scene
-    from bake.io import baked_arrays
-    from bake.scene import builtin_scene, with_settings
-
-    scene = with_settings(builtin_scene("cornell"), resolution=resolution)
-    return baked_arrays(bake_scene(scene, progress=False, log=None))
-
-
-def study_bakes(size: str) -> dict[str, dict]:
-    """The notebook's data: cornell baked now (64² small, 256² full) and, at full size, the
-    monastery bake from BENCH_DATA (the first of MONASTERY_FILES present; skipped if none)."""
-    bakes = {"cornell": bake_cornell(CORNELL_RESOLUTION[check_size(size)])}
-    for name in MONASTERY_FILES[size]:
-        if (BENCH_DATA / name).is_file():
-            bakes["monastery"] = load_baked(BENCH_DATA / name)
-            break
-    return bakes

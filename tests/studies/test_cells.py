@@ -1,13 +1,12 @@
-"""jaxlm.research: the cell statistics and experiments of the merge-criteria notebook."""
+"""jaxlm.studies.cells: the 4×4-cell statistics and experiments of the merge-criteria notebook."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from jaxlm import research as RS
-from jaxlm import render as R
-from jaxlm.merge.exact import exact_merge
+from jaxlm.contracts.baked import Baked
+from jaxlm.studies import cells as RS
 from synthetic_baked import synthetic_baked
 
 
@@ -47,14 +46,14 @@ def test_one_outlier_hides_in_the_mean_but_not_the_max():
 
 
 def test_flatten_cells_replaces_selected_cells_by_their_mean():
-    baked = synthetic_baked(chart=8, pad=0)
-    cells = RS.atlas_cells(baked["texel_xy"])
+    baked = Baked.from_arrays(synthetic_baked(chart=8, pad=0))
+    cells = RS.atlas_cells(baked.texel_xy)
     selected = np.zeros(len(cells), bool)
     selected[::2] = True
-    flat = RS.flatten_cells(baked["texels"], cells, selected)
+    flat = RS.flatten_cells(baked.texels, cells, selected)
     picked = selected[cells.cell]
-    np.testing.assert_array_equal(flat[~picked], baked["texels"][~picked])
-    means = RS.cell_means(baked["texels"], cells)
+    np.testing.assert_array_equal(flat[~picked], baked.texels[~picked])
+    means = RS.cell_means(baked.texels, cells)
     np.testing.assert_allclose(flat[picked], means[cells.cell[picked]], rtol=1e-6)
 
 
@@ -89,26 +88,9 @@ def test_direction_errors_angle_and_components():
     assert same["component_ok"][0] and same["max_angle_deg"][0] == pytest.approx(0, abs=1e-3)
 
 
-def test_merge_sweep_measures_reduction_and_view_error():
-    baked = synthetic_baked(chart=12, pad=1)
-    # Plateaus of near-equal texels (rounded to 0.5, then 0.2% noise) so that merges happen.
-    noise = 1 + 0.002 * np.random.default_rng(0).standard_normal(baked["texels"].shape)
-    baked["texels"] = (np.round(baked["texels"] * 2) / 2 * noise).astype(np.float32)
-    view = R.trace_view(baked, R.BUILTIN_CAMERAS["cornell"], (32, 32))
-    merge = lambda t, **kw: exact_merge(t, progress=False, **kw)
-    points = RS.merge_sweep(baked["texels"], [(0.005, 1e-3), (0.04, 1e-3)], merge,
-                            view=view, baked=baked)
-    assert points[0].n == len(baked["texels"]) and points[0].m >= points[1].m
-    assert points[1].reduction >= points[0].reduction > 0
-    assert points[1].mean_error > points[0].mean_error > 0
-    # Every pixel's error is within what the rule allows in log2 space: eps/ln 2 plus abs_tol.
-    assert points[1].p99_error <= 0.04 / np.log(2) + 2e-3
-
-
-def test_error_measures():
-    a = np.array([[1.0, 1.0, 1.0], [0.0, 0.0, 0.0], [0.011, 0.01, 0.01]])
-    b = np.array([[1.0, 1.0, 1.02], [0.0, 0.0, 0.0], [0.01, 0.01, 0.01]])
-    np.testing.assert_allclose(RS.relative_difference(a, b), [0.02 / 1.02, 0.0, 0.1])
-    np.testing.assert_allclose(RS.log_difference(a, b), [np.log2(2.02) - 1, 0.0, np.log2(1.011 / 1.01)])
-    # By hand: Reinhard + sRGB put 1.0 and 1.02 both at level 188, 0.011 and 0.01 at 27 and 25.
-    assert RS.level_difference(a, b, 1.0).tolist() == [0, 0, 2]
+def test_lighting_cell_statistics_judge_the_24_lighting_columns():
+    baked = Baked.from_arrays(synthetic_baked(chart=8, pad=0))
+    cells, stats = RS.lighting_cell_statistics(baked)
+    assert len(RS.LIGHTING_COLUMNS) == 24 and not set(RS.LIGHTING_COLUMNS) & {0, 1, 2, 15, 16, 17}
+    expected = RS.cell_statistics(baked.texels[:, RS.LIGHTING_COLUMNS], cells)
+    assert all(np.array_equal(stats[k], expected[k]) for k in RS.STATISTICS)

@@ -27,10 +27,10 @@ from scipy.stats import chi2
 from tqdm import tqdm
 
 from jaxlm.bake.plan import make_plan
-from jaxlm.bake.sampling import unit_or_zero
 from jaxlm.bake.types import Samples, Scene
+from jaxlm.contracts.arrays import unit_or_zero
+from jaxlm.contracts.channels import CONFIGS, map_columns
 from jaxlm.contracts.errors import JaxlmError
-from jaxlm.contracts.channels import CHANNELS, CONFIGS
 
 ROUND_SPP = 16
 MIN_ROUNDS = 4
@@ -162,8 +162,8 @@ def compute_lighting_adaptive(scene: Scene, samples: Samples, *, noise_target: f
     if log:
         log(result.describe(settings.samples))
     stochastic = result.mean
-    for c0 in (CHANNELS.index(f"{config}.dir.x") for config in CONFIGS):
-        stochastic[:, c0:c0 + 3] = unit_or_zero(stochastic[:, c0:c0 + 3])
+    for config in CONFIGS:
+        stochastic[:, map_columns(config, "dir")] = unit_or_zero(stochastic[:, map_columns(config, "dir")])
     for key in list(timings):
         timings[f"{key}.rays_per_s"] = traced[key] / timings[key] if timings[key] > 0 else 0.0
     delta = first["lighting"].delta

@@ -48,9 +48,9 @@ from scipy import ndimage
 from tqdm import tqdm
 
 from jaxlm.bake.lighting import combine
-from jaxlm.bake.sampling import unit_or_zero
+from jaxlm.contracts.arrays import nearest_covered, unit_or_zero
+from jaxlm.contracts.channels import CHANNELS, CONFIGS, config_columns, map_columns
 from jaxlm.contracts.errors import JaxlmError
-from jaxlm.contracts.channels import CHANNELS, CONFIGS
 
 # dom, b0, b1, b2 of each config; the dir channels stay as baked (unit vectors, not HDR colour)
 COLOUR_CHANNELS = np.array([c for c, name in enumerate(CHANNELS) if ".dir." not in name])
@@ -117,7 +117,7 @@ def plan_fill(texel_xy: np.ndarray, atlas_size, chart_id: np.ndarray) -> AtlasFi
     texel_flat = texel_xy[:, 1].astype(np.int64) * width + texel_xy[:, 0]
     covered = np.zeros((height, width), bool)
     covered.flat[texel_flat] = True
-    dist, idx = ndimage.distance_transform_edt(~covered, return_indices=True)
+    dist, idx = nearest_covered(~covered, distances=True)
     source = idx[0].astype(np.int64) * width + idx[1]
     weight = _gauss(covered.astype(np.float32))
     return AtlasFill((height, width), texel_flat, covered, (~covered) & (dist <= FILL_RADIUS),
@@ -295,25 +295,25 @@ def _smooth_stochastic(stochastic: np.ndarray, samples, chart: np.ndarray) -> np
     its dir vectors (weighted by the dom luminance, so a texel's direction counts as much as its
     light, then renormalised), once per distinct config. samples: jaxlm.bake.types.Samples (normal,
     texel_xy, atlas_size); chart: int (N,). Returns float32 (N, 30)."""
-    starts = [CHANNELS.index(f"{config}.dir.x") for config in CONFIGS]
-    distinct = [starts[0]] + [c0 for c0 in starts[1:]
-                              if not np.array_equal(stochastic[:, c0:c0 + 15],
-                                                    stochastic[:, starts[0]:starts[0] + 15])]
+    first = CONFIGS[0]
+    distinct = [first] + [c for c in CONFIGS[1:]
+                          if not np.array_equal(stochastic[:, config_columns(c)], stochastic[:, config_columns(first)])]
     columns = []
-    for c0 in distinct:
-        weight = stochastic[:, c0 + 3:c0 + 6].mean(axis=1, dtype=np.float64)[:, None]
-        columns += [stochastic[:, c0 + 3:c0 + 15], stochastic[:, c0:c0 + 3] * weight]
+    for c in distinct:
+        weight = stochastic[:, map_columns(c, "dom")].mean(axis=1, dtype=np.float64)[:, None]
+        columns += [stochastic[:, map_columns(c, "dom", "b2")], stochastic[:, map_columns(c, "dir")] * weight]
     colour = np.concatenate(columns[0::2], axis=1)
     vectors = np.concatenate(columns[1::2], axis=1)
     smoothed = smooth_charts(np.concatenate([colour, vectors], axis=1), colour.shape[1] // 3,
                              samples.normal, chart, samples.texel_xy, samples.atlas_size)
     out = stochastic.copy()
-    for k, c0 in enumerate(distinct):
-        out[:, c0 + 3:c0 + 15] = smoothed[:, 12 * k:12 * k + 12]
-        out[:, c0:c0 + 3] = unit_or_zero(smoothed[:, colour.shape[1] + 3 * k:colour.shape[1] + 3 * k + 3])
-    for c0 in starts:
-        if c0 not in distinct:
-            out[:, c0:c0 + 15] = out[:, starts[0]:starts[0] + 15]
+    vector_start = colour.shape[1]
+    for k, c in enumerate(distinct):
+        out[:, map_columns(c, "dom", "b2")] = smoothed[:, 12 * k:12 * k + 12]
+        out[:, map_columns(c, "dir")] = unit_or_zero(smoothed[:, vector_start + 3 * k:vector_start + 3 * k + 3])
+    for c in CONFIGS:
+        if c not in distinct:
+            out[:, config_columns(c)] = out[:, config_columns(first)]
     return out
 
 

@@ -25,14 +25,10 @@ import numpy as np
 
 from jaxlm.bake import kernels
 from jaxlm.bake.plan import Emitter, Plan
-from jaxlm.bake.sampling import RectFrame, basis_lobes, lobe_integrals, stratified, unit_or_zero
+from jaxlm.bake.sampling import RectFrame, basis_lobes, lobe_integrals, stratified
 from jaxlm.bake.trace import Tracer
-from jaxlm.contracts.channels import CHANNELS, CONFIGS
-
-
-def config_columns(config: str) -> int:
-    """Index of the config's first channel (dir.x); its 15 channels are dir, dom, b0, b1, b2."""
-    return CHANNELS.index(f"{config}.dir.x")
+from jaxlm.contracts.arrays import unit_or_zero
+from jaxlm.contracts.channels import CHANNELS, CONFIGS, config_columns, map_columns
 
 
 class Accum:
@@ -56,13 +52,13 @@ class Accum:
         for ci, color in enumerate(colors):
             if not np.any(color > 0):
                 continue
-            c0 = config_columns(CONFIGS[ci])
-            self.values[:, c0 + 6:c0 + 15] += (g_b[:, :, None] * color).reshape(len(g_b), 9)
+            config = CONFIGS[ci]
+            self.values[:, map_columns(config, "b0", "b2")] += (g_b[:, :, None] * color).reshape(len(g_b), 9)
             score = g_n * color.mean()
             wins = score > self.score[ci]
             self.score[ci, wins] = score[wins]
-            self.values[wins, c0 + 3:c0 + 6] = g_n[wins, None] * color
-            self.values[wins, c0:c0 + 3] = direction[wins]
+            self.values[wins, map_columns(config, "dom")] = g_n[wins, None] * color
+            self.values[wins, map_columns(config, "dir")] = direction[wins]
 
     def write(self, out: np.ndarray) -> None:
         """Store into out (m, 30) float32 rows."""
@@ -76,7 +72,7 @@ def delta_kind(emitter: Emitter) -> tuple[int, np.ndarray]:
     return kernels.POINT, emitter.position
 
 
-CONFIG_STARTS = np.array([config_columns(c) for c in CONFIGS], dtype=np.int64)
+CONFIG_STARTS = np.array([config_columns(c).start for c in CONFIGS], dtype=np.int64)  # for the compiled loops
 
 
 @dataclass(frozen=True)

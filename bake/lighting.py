@@ -21,12 +21,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from jaxlm.bake import kernels
-from jaxlm.bake.direct import DeltaLights, config_columns, delta_chunk, sampled_chunk
+from jaxlm.bake.direct import DeltaLights, delta_chunk, sampled_chunk
 from jaxlm.bake.indirect import indirect_chunk
 from jaxlm.bake.plan import Plan, make_plan
 from jaxlm.bake.trace import Tracer
 from jaxlm.bake.types import Samples, Scene
-from jaxlm.contracts.channels import CONFIGS, N_CHANNELS
+from jaxlm.contracts.channels import CONFIGS, N_CHANNELS, map_columns
 
 DELTA_CHUNK = 1 << 16    # texels per delta-pass work item (1 << 14 traced 3% slower)
 PATHS_CHUNK = 1 << 15    # (texel, sample) pairs per sampled / indirect work item
@@ -76,11 +76,12 @@ def combine(delta: np.ndarray, stochastic: np.ndarray | None, chunk: int = 1 << 
     for a in range(0, len(delta), chunk):
         d, s, o = delta[a:a + chunk], stochastic[a:a + chunk], out[a:a + chunk]
         for config in CONFIGS:
-            c0 = config_columns(config)
-            o[:, c0 + 6:c0 + 15] = d[:, c0 + 6:c0 + 15] + s[:, c0 + 6:c0 + 15]
-            sampled_wins = (s[:, c0 + 3:c0 + 6].astype(np.float64).mean(axis=1)
-                            > d[:, c0 + 3:c0 + 6].astype(np.float64).mean(axis=1))
-            o[:, c0:c0 + 6] = np.where(sampled_wins[:, None], s[:, c0:c0 + 6], d[:, c0:c0 + 6])
+            basis_columns, dom, dominant = (map_columns(config, "b0", "b2"), map_columns(config, "dom"),
+                                            map_columns(config, "dir", "dom"))
+            o[:, basis_columns] = d[:, basis_columns] + s[:, basis_columns]
+            sampled_wins = (s[:, dom].astype(np.float64).mean(axis=1)
+                            > d[:, dom].astype(np.float64).mean(axis=1))
+            o[:, dominant] = np.where(sampled_wins[:, None], s[:, dominant], d[:, dominant])
     return out
 
 
@@ -166,9 +167,9 @@ def compute_lighting(scene: Scene, samples: Samples, *, progress: bool = True,
             b_ind = indirect_chunk(tracer, plan, albedo, np.arange(a, b), f64(pos, a, b),
                                    f64(nrm, a, b), f64(basis, a, b))
             for ci, config in enumerate(CONFIGS):
-                c0 = config_columns(config)
-                block = stochastic[a:b, c0 + 6:c0 + 15].astype(np.float64)
-                stochastic[a:b, c0 + 6:c0 + 15] = block + b_ind[ci].reshape(b - a, 9)
+                basis_columns = map_columns(config, "b0", "b2")
+                block = stochastic[a:b, basis_columns].astype(np.float64)
+                stochastic[a:b, basis_columns] = block + b_ind[ci].reshape(b - a, 9)
             return 0
 
         run("indirect", indirect_work, per_texel, ["indirect.path", "indirect.nee"])

@@ -70,12 +70,6 @@ def padded(seed: int, stream: str, texel: np.ndarray, samples: int, pairs: int) 
     return np.concatenate(out, axis=-1) if out else np.zeros((m, samples, 0))
 
 
-def unit_or_zero(v: np.ndarray) -> np.ndarray:
-    """Vectors v (m, 3) scaled to unit length, zero where v is zero; v's dtype."""
-    length = np.linalg.norm(v, axis=1, keepdims=True)
-    return np.divide(v, length, out=np.zeros_like(v), where=length > 0)
-
-
 def orthonormal(z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Two unit tangents (..., 3) completing unit vectors z (..., 3) to a frame (Duff et al.)."""
     sign = np.where(z[..., 2] >= 0, 1.0, -1.0)

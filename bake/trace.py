@@ -26,7 +26,7 @@ from embreex.mesh_construction import TriangleMesh
 from tqdm import tqdm
 
 from jaxlm.bake.embree import EmbreeScene
-from jaxlm.bake.sampling import unit_or_zero
+from jaxlm.contracts.arrays import unit_or_zero
 
 # Origin offset = EPS_EXTENT * scene extent + EPS_POSITION * max|p|: about 1 mm in a 100 m level,
 # and 64 float32 ulps of the position, far above embree's own hit-point error.

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from jaxlm.contracts.channels import N_CHANNELS
+from jaxlm.contracts.channels import CONFIGS, N_CHANNELS, config_columns
 
 _BASIS = np.array([[np.sqrt(2 / 3), 0.0, 1 / np.sqrt(3)],
                    [-1 / np.sqrt(6), 1 / np.sqrt(2), 1 / np.sqrt(3)],
@@ -52,5 +52,5 @@ def lightmap_texels(n: int, *, seed: int = 0, chart_texels: int = 4096) -> np.nd
             direction = dirs[np.arange(m), strongest] * lit
             b = [sky + (irr * np.clip(dirs @ bk, 0, None)[..., None]).sum(1) for bk in basis]
             cols = np.concatenate([direction, dom] + b, axis=1)
-            out[start:start + m, ci * 15:(ci + 1) * 15] = cols
+            out[start:start + m, config_columns(CONFIGS[ci])] = cols
     return out

@@ -16,7 +16,7 @@ processes (devices.py).
 
 from __future__ import annotations
 
-import time
+from typing import Callable
 
 import numpy as np
 from tqdm import tqdm
@@ -25,6 +25,7 @@ from jaxlm.contracts.baked import Baked
 from jaxlm.contracts.errors import JaxlmError
 from jaxlm.contracts.files import check_finite
 from jaxlm.contracts.merged import Merged
+from jaxlm.contracts.stages import Stages
 from jaxlm.merge import criterion, devices, exact, fast, kmeans
 from jaxlm.merge.criterion import DEFAULT_ABS_TOL, DEFAULT_EPS
 
@@ -49,27 +50,26 @@ def check_texels(texels) -> np.ndarray:
 
 
 def kmeans_exact_merge(texels: np.ndarray, *, eps: float, abs_tol: float, seed: int, max_cluster_size: int,
-                       progress: bool = True, stats: dict | None = None) -> np.ndarray:
-    """int32 (N,): the study's fast method, the exact merge inside each kmeans++ cluster."""
+                       progress: bool = True, stats: dict | None = None, stages: Stages | None = None) -> np.ndarray:
+    """int32 (N,): the study's fast method, the exact merge inside each kmeans++ cluster.
+    stats receives the cluster count; stages times "kmeans" and "exact"."""
     stats = {} if stats is None else stats
-    timings = stats.setdefault("timings", {})
+    stages = Stages() if stages is None else stages
     n = len(texels)
-    t = time.perf_counter()
-    label = kmeans.cluster(texels, k=-(-n // max_cluster_size), max_size=max_cluster_size,
-                           eps=eps, abs_tol=abs_tol, seed=seed) if n else np.zeros(0, np.int32)
-    timings["kmeans"] = time.perf_counter() - t
+    with stages.stage("kmeans"):
+        label = kmeans.cluster(texels, k=-(-n // max_cluster_size), max_size=max_cluster_size,
+                               eps=eps, abs_tol=abs_tol, seed=seed) if n else np.zeros(0, np.int32)
     stats["clusters"] = int(label.max()) + 1 if n else 0
-    t = time.perf_counter()
-    group = np.zeros(n, np.int64)
-    order = np.argsort(label, kind="stable")
-    bounds = np.searchsorted(label[order], np.arange(stats["clusters"] + 1))
-    next_id = 0
-    for c in tqdm(range(stats["clusters"]), desc="exact per cluster", disable=None if progress else True):
-        rows = order[bounds[c]:bounds[c + 1]]
-        sub = exact.exact_merge(texels[rows], eps=eps, abs_tol=abs_tol, seed=seed + c, progress=False)
-        group[rows] = next_id + sub
-        next_id += int(sub.max()) + 1 if len(sub) else 0
-    timings["exact"] = time.perf_counter() - t
+    with stages.stage("exact"):
+        group = np.zeros(n, np.int64)
+        order = np.argsort(label, kind="stable")
+        bounds = np.searchsorted(label[order], np.arange(stats["clusters"] + 1))
+        next_id = 0
+        for c in tqdm(range(stats["clusters"]), desc="exact per cluster", disable=None if progress else True):
+            rows = order[bounds[c]:bounds[c + 1]]
+            sub = exact.exact_merge(texels[rows], eps=eps, abs_tol=abs_tol, seed=seed + c, progress=False)
+            group[rows] = next_id + sub
+            next_id += int(sub.max()) + 1 if len(sub) else 0
     return criterion.compact(group)
 
 
@@ -87,35 +87,34 @@ def check_options(method: str, eps: float, abs_tol: float, seed: int,
 
 
 def merge(texels, *, method: str = "fast", eps: float = DEFAULT_EPS, abs_tol: float = DEFAULT_ABS_TOL,
-          seed: int = 0, max_cluster_size: int = DEFAULT_MAX_CLUSTER_SIZE, progress: bool = True) -> Merged:
+          seed: int = 0, max_cluster_size: int = DEFAULT_MAX_CLUSTER_SIZE, progress: bool = True,
+          on_stage: Callable[[str, float], None] | None = None) -> Merged:
     """Merge texels float32 (N, C) (or a Baked's) into groups that satisfy the rule; see the
-    module docstring.
+    module docstring. stats["timings"] holds each stage's seconds; on_stage(name, seconds)
+    is called as each ends.
 
     Same input and seed give the same bytes. Raises JaxlmError for bad texels or options.
     """
     eps, abs_tol = check_options(method, eps, abs_tol, seed, max_cluster_size)
     texels = check_texels(texels.texels if isinstance(texels, Baked) else texels)
     n = len(texels)
-    stats = {"method": method, "eps": eps, "abs_tol": abs_tol, "seed": int(seed), "timings": {}}
-    start = time.perf_counter()
+    stages = Stages(on_stage=on_stage)
+    stats = {"method": method, "eps": eps, "abs_tol": abs_tol, "seed": int(seed), "timings": stages.seconds}
     means = None
     if method == "exact":
-        t = time.perf_counter()
-        group = exact.exact_merge(texels, eps=eps, abs_tol=abs_tol, seed=seed, progress=progress)
-        stats["timings"]["exact"] = time.perf_counter() - t
+        group = stages.run("exact", exact.exact_merge, texels, eps=eps, abs_tol=abs_tol, seed=seed, progress=progress)
     elif method in ("fast", "grid"):
         passes = GRID_PASSES if method == "grid" else fast.DEFAULT_PASSES
         group, means = fast.fast_merge(texels, eps=eps, abs_tol=abs_tol, seed=seed, max_cluster_size=int(max_cluster_size),
-                                       passes=passes, progress=progress, stats=stats)
+                                       passes=passes, progress=progress, stats=stats, stages=stages)
     else:
         group = kmeans_exact_merge(texels, eps=eps, abs_tol=abs_tol, seed=seed, max_cluster_size=int(max_cluster_size),
-                                   progress=progress, stats=stats)
-    t = time.perf_counter()
-    if means is None:
-        means = criterion.group_means(texels, group, int(group.max()) + 1 if n else 0)
-    merged = means.astype(np.float32)
-    stats["timings"]["means"] = time.perf_counter() - t
-    stats["timings"]["total"] = time.perf_counter() - start
+                                   progress=progress, stats=stats, stages=stages)
+    with stages.stage("means"):
+        if means is None:
+            means = criterion.group_means(texels, group, int(group.max()) + 1 if n else 0)
+        merged = means.astype(np.float32)
+    stats["timings"]["total"] = stages.total()
     m = len(merged)
     stats.update(N=n, M=m, reduction=(1.0 - m / n) if n else 0.0)
     return Merged(group.astype(np.int32), merged.reshape(m, texels.shape[1]), eps, abs_tol, stats,

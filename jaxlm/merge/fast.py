@@ -28,7 +28,6 @@ walls cut smooth regions apart, and they stay below both the exact merge and thi
 from __future__ import annotations
 
 import functools
-import time
 
 import jax
 import jax.numpy as jnp
@@ -36,6 +35,7 @@ import numpy as np
 from jax.sharding import PartitionSpec as P
 from tqdm import tqdm
 
+from jaxlm.contracts.stages import Stages
 from jaxlm.merge import criterion, devices, grid, kmeans
 
 # Coarse to fine: reduction against time measured on the monastery bakes and synthetic data.
@@ -187,40 +187,38 @@ def greedy_round(texels: np.ndarray, rows: np.ndarray, seg: np.ndarray, eps: flo
 
 
 def bucket_pass(texels: np.ndarray, rows: np.ndarray, label: np.ndarray, width: float, rounds: int,
-                shift: np.ndarray, rank: np.ndarray, *, eps: float, abs_tol: float, timings: dict):
+                shift: np.ndarray, rank: np.ndarray, *, eps: float, abs_tol: float, stages: Stages):
     """Greedy groups inside the buckets of one grid: (members, seeds, leftover rows), int64.
 
     rows: int64 (P,) the texels still ungrouped; rank: their priority (a permutation of
     range(P)). members[i] belongs to the group named by its seed row seeds[i]; every group
     has two or more members. leftover: rows in no group (singletons, or out of rounds).
+    stages times "hash", "sort" and "rounds" (summed over the passes).
     """
-    t = time.perf_counter()
-    hashes = grid.hash_rows(texels, rows, label, width, shift, eps, abs_tol)
-    timings["hash"] = timings.get("hash", 0.0) + time.perf_counter() - t
-    t = time.perf_counter()
-    order, seg = grid.bucket_order(hashes, rank)
-    del hashes
-    rows = rows[order]
-    del order
-    timings["sort"] = timings.get("sort", 0.0) + time.perf_counter() - t
-    t = time.perf_counter()
-    empty = np.zeros(0, np.int64)
-    members, seeds, leftover = [empty], [empty], []
-    for _ in range(rounds):
-        if not len(rows):
-            break
-        keep = greedy_round(texels, rows, seg, eps, abs_tol)
-        taken = np.flatnonzero(keep)  # sorted, so each group is a run starting at its seed
-        starts = np.r_[True, seg[taken][1:] != seg[taken][:-1]] if len(taken) else np.zeros(0, bool)
-        gid = np.cumsum(starts) - 1
-        pair = np.bincount(gid)[gid] >= 2
-        leftover.append(rows[taken[~pair]])
-        members.append(rows[taken[pair]])
-        seeds.append(rows[taken[np.flatnonzero(starts)[gid[pair]]]])
-        alive = np.flatnonzero(~keep)
-        rows, seg = rows[alive], seg[alive]
-    leftover.append(rows)
-    timings["rounds"] = timings.get("rounds", 0.0) + time.perf_counter() - t
+    with stages.stage("hash"):
+        hashes = grid.hash_rows(texels, rows, label, width, shift, eps, abs_tol)
+    with stages.stage("sort"):
+        order, seg = grid.bucket_order(hashes, rank)
+        del hashes
+        rows = rows[order]
+        del order
+    with stages.stage("rounds"):
+        empty = np.zeros(0, np.int64)
+        members, seeds, leftover = [empty], [empty], []
+        for _ in range(rounds):
+            if not len(rows):
+                break
+            keep = greedy_round(texels, rows, seg, eps, abs_tol)
+            taken = np.flatnonzero(keep)  # sorted, so each group is a run starting at its seed
+            starts = np.r_[True, seg[taken][1:] != seg[taken][:-1]] if len(taken) else np.zeros(0, bool)
+            gid = np.cumsum(starts) - 1
+            pair = np.bincount(gid)[gid] >= 2
+            leftover.append(rows[taken[~pair]])
+            members.append(rows[taken[pair]])
+            seeds.append(rows[taken[np.flatnonzero(starts)[gid[pair]]]])
+            alive = np.flatnonzero(~keep)
+            rows, seg = rows[alive], seg[alive]
+        leftover.append(rows)
     return np.concatenate(members), np.concatenate(seeds), np.concatenate(leftover)
 
 
@@ -279,35 +277,33 @@ def attach_singletons(texels: np.ndarray, group: np.ndarray, label: np.ndarray, 
 
 def fast_merge(texels: np.ndarray, *, eps: float, abs_tol: float, seed: int, max_cluster_size: int,
                passes: tuple[float, ...] = DEFAULT_PASSES, progress: bool = True,
-               stats: dict | None = None) -> tuple[np.ndarray, np.ndarray]:
+               stats: dict | None = None, stages: Stages | None = None) -> tuple[np.ndarray, np.ndarray]:
     """(group int32 (N,), means float64 (M, C)): group id per texel (0..M-1 ordered by the
     row of each group's seed), valid in float64 (checked and repaired), and the group means.
 
-    texels: float32 (N, C). stats (optional dict) receives timings and counters.
+    texels: float32 (N, C). stats (optional dict) receives counters; stages (optional) times
+    kmeans, hash, sort, rounds, attach and validate.
     """
     stats = {} if stats is None else stats
-    timings = stats.setdefault("timings", {})
+    stages = Stages() if stages is None else stages
     n = len(texels)
     if n == 0:
         return np.zeros(0, np.int32), np.zeros((0, texels.shape[1]))
-    t = time.perf_counter()
-    label = kmeans.cluster(texels, k=-(-n // max_cluster_size), max_size=max_cluster_size,
-                           eps=eps, abs_tol=abs_tol, seed=seed)
-    timings["kmeans"] = time.perf_counter() - t
+    with stages.stage("kmeans"):
+        label = kmeans.cluster(texels, k=-(-n // max_cluster_size), max_size=max_cluster_size,
+                               eps=eps, abs_tol=abs_tol, seed=seed)
     stats["clusters"] = int(label.max()) + 1
     rng = np.random.default_rng(seed)
     group = np.full(n, -1, np.int64)  # the seed's row id names each group until compaction
     rows = np.arange(n, dtype=np.int64)
     for i, (width, rounds) in enumerate(tqdm(passes, desc="fast merge passes", disable=None if progress else True)):
         members, seeds, rows = bucket_pass(texels, rows, label, width, rounds, grid.grid_shift(seed, i, texels.shape[1]),
-                                           rng.permutation(len(rows)), eps=eps, abs_tol=abs_tol, timings=timings)
+                                           rng.permutation(len(rows)), eps=eps, abs_tol=abs_tol, stages=stages)
         group[members] = seeds
     group[rows] = rows
-    t = time.perf_counter()
-    group = criterion.compact(group)
-    group, stats["attached"] = attach_singletons(texels, group, label, eps=eps, abs_tol=abs_tol, seed=seed)
-    timings["attach"] = time.perf_counter() - t
-    t = time.perf_counter()
-    checked, stats["repaired"], means = criterion.repair(texels, group, eps, abs_tol)
-    timings["validate"] = time.perf_counter() - t
+    with stages.stage("attach"):
+        group = criterion.compact(group)
+        group, stats["attached"] = attach_singletons(texels, group, label, eps=eps, abs_tol=abs_tol, seed=seed)
+    with stages.stage("validate"):
+        checked, stats["repaired"], means = criterion.repair(texels, group, eps, abs_tol)
     return checked, means

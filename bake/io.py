@@ -13,15 +13,32 @@ import numpy as np
 from jaxlm.contracts.arrays import fill_index
 from jaxlm.contracts.baked import Baked
 from jaxlm.contracts.channels import CONFIGS, MAPS, map_columns
-from jaxlm.contracts.files import atomic_dir
+from jaxlm.contracts.errors import JaxlmError
+from jaxlm.contracts.files import atomic_dir, check_output
 
 
-def write_baked(path: str | Path, baked: Baked, exr_dir: str | Path | None = None) -> None:
-    """Write baked.npz (and, with exr_dir, the EXR maps) atomically."""
+EXR_KIND = "exr"   # the OUTPUT_MARK kind of an --exr folder
+
+
+def check_bake_outputs(path: str | Path, exr_dir: str | Path | None, inputs=(), force: bool = False) -> None:
+    """The output policy for a bake (jaxlm.contracts.files.check_output), before it starts:
+    baked.npz may not lie inside the EXR folder that replacing would remove."""
+    out = check_output(path, inputs=inputs, what="-o")
+    if exr_dir is not None:
+        folder = check_output(exr_dir, inputs=inputs, kind=EXR_KIND, force=force, what="--exr")
+        if folder in out.parents:
+            raise JaxlmError(f"-o {path}: lies inside the --exr folder {exr_dir}, which is replaced whole; "
+                             "write baked.npz elsewhere")
+
+
+def write_baked(path: str | Path, baked: Baked, exr_dir: str | Path | None = None, force: bool = False) -> None:
+    """Write baked.npz (and, with exr_dir, the EXR maps) atomically, after the checks of
+    check_bake_outputs."""
+    check_bake_outputs(path, exr_dir, force=force)
     if exr_dir is None:
         baked.save(path)
         return
-    with atomic_dir(exr_dir) as tmp:
+    with atomic_dir(exr_dir, EXR_KIND) as tmp:
         write_exr_maps(tmp, baked)
         baked.save(path)
 

@@ -12,7 +12,7 @@ from jaxlm.bc import decode_texture
 from jaxlm.cli import main
 from jaxlm.contracts.baked import Baked
 from jaxlm.contracts.channels import TEXTURES
-from jaxlm.contracts.files import load_npz, save_npz
+from jaxlm.contracts.files import OUTPUT_MARK, load_npz, save_npz
 from jaxlm.contracts.optimized import Optimized
 from jaxlm.merge.synthetic import lightmap_texels
 from jaxlm.optimize import LAYOUTS, identity_layout, optimize, round_up4
@@ -50,7 +50,7 @@ def outputs(baked_file, tmp_path_factory):
 @pytest.mark.parametrize("layout", LAYOUTS)
 def test_outputs_are_complete_and_verify(outputs, baked_file, layout):
     out = outputs[layout]
-    assert sorted(p.name for p in out.iterdir()) == sorted([f"{t}.dds" for t in TEXTURES] + ["optimized.npz", "report.json"])
+    assert sorted(p.name for p in out.iterdir()) == sorted([f"{t}.dds" for t in TEXTURES] + ["optimized.npz", "report.json", OUTPUT_MARK])
     baked = load_npz(baked_file, {"texels": (None, 30)})
     opt = load_npz(out / "optimized.npz", {"group": (None,), "merged": (None, 30), "remap_xy": (None, 2),
                                             "atlas_size": (2,), "eps": (), "abs_tol": ()})

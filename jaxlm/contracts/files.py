@@ -1,16 +1,21 @@
-"""Atomic writes and validated npz reads.
+"""The output policy (nothing lost, ever), atomic writes and validated npz reads.
 
-Every output goes to a temporary file beside its target and is renamed into place only when
-complete, so an interrupted run never leaves a half-written file.
+Every output goes to a temporary file or folder beside its target and is renamed into place
+only when complete, so an interrupted run never leaves a half-written file. `check_output`
+refuses, before any work, a destination where writing could lose a user's files.
 """
 
 from __future__ import annotations
 
 import contextlib
+import ctypes
+import errno
+import glob
 import json
 import os
 import shutil
 import tempfile
+import threading
 from pathlib import Path
 from typing import Iterator, Mapping
 
@@ -20,6 +25,125 @@ from jaxlm.contracts.errors import JaxlmError
 
 _UMASK = os.umask(0)
 os.umask(_UMASK)
+OUTPUT_MARK = ".jaxlm-output"   # a folder jaxlm wrote holds this file: {"kind": ...}
+_NAME_MAX = 255 - 40            # room for the temporary name's prefix and suffix
+_RENAME_EXCHANGE = 2
+_interrupted = threading.Event()
+
+
+def request_interrupt() -> None:
+    """Note that the user asked to stop (a signal handler calls this): no output is committed
+    after it, even when the KeyboardInterrupt it raised was swallowed somewhere (a garbage-
+    collection callback, say)."""
+    _interrupted.set()
+
+
+def _check_not_interrupted() -> None:
+    if _interrupted.is_set():
+        raise KeyboardInterrupt
+
+
+def _temp_name(path: Path) -> str:
+    """Prefix of this process's temporary names beside `path`: .NAME.jaxlm-PID-"""
+    return f".{path.name}.jaxlm-{os.getpid()}-"
+
+
+def _stale_temps(path: Path) -> list[Path]:
+    """Temporaries beside `path` left by jaxlm processes that no longer run."""
+    stale = []
+    for tmp in path.parent.glob(f".{glob.escape(path.name)}.jaxlm-*.tmp"):
+        pid = tmp.name[len(path.name) + 8:].split("-")[0]
+        if pid.isdigit() and not _alive(int(pid)):
+            stale.append(tmp)
+    return stale
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _remove(path: Path) -> None:
+    """Remove a file or folder tree (that jaxlm wrote) if it is there."""
+    if path.is_dir() and not path.is_symlink():
+        shutil.rmtree(path, ignore_errors=True)
+    else:
+        path.unlink(missing_ok=True)
+
+
+def output_kind(folder: str | os.PathLike) -> str | None:
+    """The kind of jaxlm output a folder holds (its OUTPUT_MARK), None if it is not one."""
+    try:
+        kind = json.loads((Path(folder) / OUTPUT_MARK).read_text()).get("kind")
+    except (OSError, ValueError, AttributeError):
+        return None
+    return kind if isinstance(kind, str) else None
+
+
+def _inside(path: Path, folder: Path) -> bool:
+    return path == folder or folder in path.parents
+
+
+def check_output(path: str | os.PathLike, *, inputs=(), kind: str | None = None, force: bool = False,
+                 what: str = "output") -> Path:
+    """The one output policy, applied before any work: the resolved path, or a JaxlmError
+    naming why writing there could lose data. Also removes temporaries that killed jaxlm
+    runs left beside it.
+
+    A file output (kind None) may not be an existing folder; a folder output (kind names its
+    contents, e.g. "optimize") replaces only an empty folder or a jaxlm output of the same
+    kind, unless `force`. Neither may equal, lie inside or (for a folder) contain one of
+    `inputs`, nor be the working folder; the destination must be writable.
+    """
+    raw = Path(path)
+    out = raw.resolve()
+    if len(out.name.encode()) > _NAME_MAX or not out.name:
+        raise JaxlmError(f"{what} {raw}: the name must be 1 to {_NAME_MAX} bytes long")
+    if _inside(Path.cwd().resolve(), out):
+        raise JaxlmError(f"{what} {raw}: is the working folder (or holds it); choose a new path")
+    for source in (Path(i).resolve() for i in inputs):
+        if out == source or _inside(out, source):
+            raise JaxlmError(f"{what} {raw}: would overwrite the input {source}")
+        if kind is not None and _inside(source, out):
+            raise JaxlmError(f"{what} {raw}: the folder holds the input {source} and would be replaced")
+    if kind is None and out.is_dir():
+        raise JaxlmError(f"{what} {raw}: is a folder; give a file path")
+    if kind is not None and out.exists():
+        if not out.is_dir():
+            raise JaxlmError(f"{what} {raw}: is a file; jaxlm writes a folder there and will not replace it")
+        if any(out.iterdir()) and output_kind(out) != kind and not force:
+            raise JaxlmError(f"{what} {raw}: is a folder that jaxlm did not write as a {kind} output; "
+                             f"choose another path or pass --force to replace it")
+    parent = out.parent
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir() or not os.access(parent, os.W_OK | os.X_OK):
+        raise JaxlmError(f"{what} {raw}: {parent} is not a writable folder")
+    for stale in _stale_temps(out):
+        _remove(stale)
+    return out
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Swap two paths in one atomic step (Linux renameat2 RENAME_EXCHANGE); False where the
+    system or file system cannot."""
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        renameat2 = libc.renameat2
+    except (OSError, AttributeError):
+        return False
+    at_fdcwd = -100
+    if renameat2(at_fdcwd, os.fsencode(a), at_fdcwd, os.fsencode(b), _RENAME_EXCHANGE) == 0:
+        return True
+    err = ctypes.get_errno()
+    if err in (errno.ENOSYS, errno.EINVAL, errno.ENOTSUP):
+        return False
+    raise OSError(err, os.strerror(err), str(b))
 
 
 @contextlib.contextmanager
@@ -27,39 +151,45 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     """Yield a temporary path in the target's folder; rename it to `path` on success.
 
     On any exception (KeyboardInterrupt included) the temporary file is removed and the
-    target is left untouched.
+    target is left untouched; after an interrupt request nothing is renamed into place.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    fd, tmp = tempfile.mkstemp(prefix=_temp_name(path), suffix=".tmp", dir=path.parent)
     os.close(fd)
     tmp = Path(tmp)
     tmp.chmod(0o666 & ~_UMASK)  # mkstemp makes 0600; outputs get the usual permissions
     try:
         yield tmp
+        _check_not_interrupted()
         os.replace(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)
 
 
 @contextlib.contextmanager
-def atomic_dir(path: str | os.PathLike) -> Iterator[Path]:
-    """Yield a temporary folder beside `path`; it replaces `path` only on success."""
+def atomic_dir(path: str | os.PathLike, kind: str) -> Iterator[Path]:
+    """Yield a temporary folder beside `path`; on success it replaces `path` in one atomic
+    swap, so a reader sees the old folder or the new one, never neither. The new folder is
+    marked (OUTPUT_MARK) as a jaxlm output of `kind`; the old one is removed after the swap.
+    Callers check the destination first (check_output)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
+    tmp = Path(tempfile.mkdtemp(prefix=_temp_name(path), suffix=".tmp", dir=path.parent))
+    tmp.chmod(0o777 & ~_UMASK)  # mkdtemp makes 0700; outputs get the usual permissions
     try:
         yield tmp
-        if path.exists():
-            old = path.with_name(f".{path.name}.old")
-            shutil.rmtree(old, ignore_errors=True)
-            os.replace(path, old)
-            os.replace(tmp, path)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.replace(tmp, path)
+        (tmp / OUTPUT_MARK).write_text(json.dumps({"kind": kind}) + "\n")
+        _check_not_interrupted()
+        if not path.exists():
+            os.rename(tmp, path)
+        elif not _exchange(tmp, path):   # no atomic swap here: two renames
+            old = path.with_name(f"{_temp_name(path)}old.tmp")
+            os.rename(path, old)
+            os.rename(tmp, path)
+            _remove(old)
     finally:
-        shutil.rmtree(tmp, ignore_errors=True)
+        _remove(tmp)        # after a swap, the old folder
 
 
 def save_npz(path: str | os.PathLike, arrays: Mapping[str, object]) -> None:

@@ -17,8 +17,10 @@ import numpy as np
 from jaxlm.contracts.channels import TEXTURES, is_direction
 from jaxlm.contracts.dds import EncodedTexture, decode_dds, dds_bytes, read_dds, write_dds
 from jaxlm.contracts.errors import JaxlmError
-from jaxlm.contracts.files import atomic_dir, load_npz, save_npz, write_json
+from jaxlm.contracts.files import atomic_dir, check_output, load_npz, save_npz, write_json
 from jaxlm.contracts.merged import Merged
+
+KIND = "optimize"   # the OUTPUT_MARK kind of an OUT/ folder
 
 
 @dataclass
@@ -49,12 +51,15 @@ class Optimized:
         return decode_dds(dds_bytes(enc.data, enc.width, enc.height, enc.dxgi_format),
                           f"{self.source}: {texture}.dds")
 
-    def save(self, out_dir: str | os.PathLike) -> None:
-        """Write OUT/ atomically (a folder that appears whole or not at all). Adds the written
-        DDS bytes to report["bytes"]["dds_files"] and the write time to report["times_s"]."""
+    def save(self, out_dir: str | os.PathLike, force: bool = False) -> None:
+        """Write OUT/ atomically (a folder that appears whole or not at all). It replaces only
+        a previous `jaxlm optimize` output or an empty folder unless `force` (check_output).
+        Adds the written DDS bytes to report["bytes"]["dds_files"] and the write time to
+        report["times_s"]."""
         self.validate()
+        check_output(out_dir, kind=KIND, force=force)
         start = time.perf_counter()
-        with atomic_dir(out_dir) as tmp:
+        with atomic_dir(out_dir, KIND) as tmp:
             for name in TEXTURES:
                 write_dds(tmp / f"{name}.dds", self.textures[name])
             save_npz(tmp / "optimized.npz", {"group": self.merged.group, "merged": self.merged.merged,

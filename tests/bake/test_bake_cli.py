@@ -8,6 +8,7 @@ import pytest
 from jaxlm.cli import main
 from jaxlm.contracts.channels import CHANNELS
 from jaxlm.contracts.baked import Baked
+from jaxlm.contracts.files import OUTPUT_MARK
 
 FAST = ["--resolution", "48", "--samples", "4", "--bounces", "1", "--no-denoise", "--quiet"]
 
@@ -73,7 +74,8 @@ def test_exr_maps_hold_the_texels_in_atlas_layout(cornell_bake):
     out, exr = cornell_bake
     d = Baked.load(out).arrays()
     names = sorted(p.name for p in exr.iterdir())
-    assert names == sorted(f"{c}_{m}.exr" for c in ("hq", "lq") for m in ("dir", "dom", "b0", "b1", "b2"))
+    assert names == sorted([f"{c}_{m}.exr" for c in ("hq", "lq") for m in ("dir", "dom", "b0", "b1", "b2")]
+                           + [OUTPUT_MARK])
     with OpenEXR.File(str(exr / "lq_b1.exr")) as f:
         image = f.channels()["RGB"].pixels
     w, h = d["atlas_size"]

@@ -76,13 +76,36 @@ def _remove(path: Path) -> None:
         path.unlink(missing_ok=True)
 
 
+def _manifest(folder: Path) -> dict:
+    """A folder's OUTPUT_MARK ({"kind": str, "files": [names]}), {} if it has none."""
+    try:
+        mark = json.loads((folder / OUTPUT_MARK).read_text())
+    except (OSError, ValueError):
+        return {}
+    return mark if isinstance(mark, dict) else {}
+
+
 def output_kind(folder: str | os.PathLike) -> str | None:
     """The kind of jaxlm output a folder holds (its OUTPUT_MARK), None if it is not one."""
-    try:
-        kind = json.loads((Path(folder) / OUTPUT_MARK).read_text()).get("kind")
-    except (OSError, ValueError, AttributeError):
-        return None
+    kind = _manifest(Path(folder)).get("kind")
     return kind if isinstance(kind, str) else None
+
+
+def _keep_foreign(old: Path, new: Path) -> None:
+    """Carry into `new` every entry of `old` that jaxlm did not write there (not in its
+    manifest) and `new` does not replace: hard links (copies where links fail), so an
+    interrupt before the swap loses nothing."""
+    ours = set(_manifest(old).get("files", [])) | {OUTPUT_MARK}
+    for entry in old.iterdir():
+        if entry.name in ours or (new / entry.name).exists():
+            continue
+        if entry.is_dir() and not entry.is_symlink():
+            shutil.copytree(entry, new / entry.name, symlinks=True)
+        else:
+            try:
+                os.link(entry, new / entry.name, follow_symlinks=False)
+            except OSError:
+                shutil.copy2(entry, new / entry.name, follow_symlinks=False)
 
 
 def _inside(path: Path, folder: Path) -> bool:
@@ -95,10 +118,11 @@ def check_output(path: str | os.PathLike, *, inputs=(), kind: str | None = None,
     naming why writing there could lose data. Also removes temporaries that killed jaxlm
     runs left beside it.
 
-    A file output (kind None) may not be an existing folder; a folder output (kind names its
-    contents, e.g. "optimize") replaces only an empty folder or a jaxlm output of the same
-    kind, unless `force`. Neither may equal, lie inside or (for a folder) contain one of
-    `inputs`, nor be the working folder; the destination must be writable.
+    A file output (kind None) may not be an existing folder, an input, or a file of an input
+    folder's jaxlm output; a folder output (kind names its contents, e.g. "optimize")
+    replaces only an empty folder or a jaxlm output of the same kind unless `force` (and
+    atomic_dir keeps the files jaxlm did not write there), may not be or lie inside an
+    input, nor hold one. Neither may be the working folder; the destination must be writable.
     """
     raw = Path(path)
     out = raw.resolve()
@@ -107,7 +131,8 @@ def check_output(path: str | os.PathLike, *, inputs=(), kind: str | None = None,
     if _inside(Path.cwd().resolve(), out):
         raise JaxlmError(f"{what} {raw}: is the working folder (or holds it); choose a new path")
     for source in (Path(i).resolve() for i in inputs):
-        if out == source or _inside(out, source):
+        if out == source or (kind is not None and _inside(out, source)) \
+                or (out.parent == source and out.name in _manifest(source).get("files", [])):
             raise JaxlmError(f"{what} {raw}: would overwrite the input {source}")
         if kind is not None and _inside(source, out):
             raise JaxlmError(f"{what} {raw}: the folder holds the input {source} and would be replaced")
@@ -117,7 +142,7 @@ def check_output(path: str | os.PathLike, *, inputs=(), kind: str | None = None,
         if not out.is_dir():
             raise JaxlmError(f"{what} {raw}: is a file; jaxlm writes a folder there and will not replace it")
         if any(out.iterdir()) and output_kind(out) != kind and not force:
-            raise JaxlmError(f"{what} {raw}: is a folder that jaxlm did not write as a {kind} output; "
+            raise JaxlmError(f"{what} {raw}: is a folder that is not a jaxlm {kind} output (no {OUTPUT_MARK}); "
                              f"choose another path or pass --force to replace it")
     parent = out.parent
     while not parent.exists():
@@ -171,15 +196,20 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
 def atomic_dir(path: str | os.PathLike, kind: str) -> Iterator[Path]:
     """Yield a temporary folder beside `path`; on success it replaces `path` in one atomic
     swap, so a reader sees the old folder or the new one, never neither. The new folder is
-    marked (OUTPUT_MARK) as a jaxlm output of `kind`; the old one is removed after the swap.
-    Callers check the destination first (check_output)."""
+    marked (OUTPUT_MARK) as a jaxlm output of `kind` listing its files; whatever else the old
+    folder held (files jaxlm did not write as that output: a user's notes, a render) is kept
+    in the new one; the rest of the old one is removed after the swap. Callers check the
+    destination first (check_output)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=_temp_name(path), suffix=".tmp", dir=path.parent))
     tmp.chmod(0o777 & ~_UMASK)  # mkdtemp makes 0700; outputs get the usual permissions
     try:
         yield tmp
-        (tmp / OUTPUT_MARK).write_text(json.dumps({"kind": kind}) + "\n")
+        files = sorted(p.name for p in tmp.iterdir())
+        (tmp / OUTPUT_MARK).write_text(json.dumps({"kind": kind, "files": files}) + "\n")
+        if path.is_dir():
+            _keep_foreign(path, tmp)
         _check_not_interrupted()
         if not path.exists():
             os.rename(tmp, path)

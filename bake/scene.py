@@ -1,4 +1,4 @@
-"""Scene files: parse and validate the scene JSON, load its meshes, and the built-in `cornell`.
+"""Scene files: parse and validate the scene JSON and load its meshes; built-in scenes by name.
 
 The format (units and meanings are Mitsuba 3's)::
 
@@ -24,11 +24,14 @@ Its faces are marked in `Scene.face_light` (and in baked.npz as `mesh_light`), s
 renderer can replace exactly those faces by its own emitter shape. A light in only one config
 is still a surface in both: the lamp is there, switched off.
 
-Meshes are concatenated into one world-space triangle soup (`bake.types.Scene`). A transform
+Meshes are concatenated into one world-space triangle soup (`jaxlm.bake.types.Scene`). A transform
 with a negative determinant reverses the winding so that face normals still point outward.
 Per-corner shading normals come from the file's vertex normals when it has them, else from
 angle-weighted vertex normals that are used only where they lie within 30 degrees of the face
-normal (hard edges stay flat; boxes stay flat).
+normal (hard edges stay flat; boxes stay flat): jaxlm.bake.normals.
+
+The built-in scenes (jaxlm.bake.builtin) are scene dicts in this format; `load_scene` takes
+their names too.
 
 `load_scene` also accepts a bare mesh file (.obj, .ply, .glb, .gltf, .stl): it is baked under
 one sun (directional, irradiance 3 W/m^2, travelling along normalize(-0.3, -1, -0.2), y up)
@@ -45,8 +48,11 @@ from typing import Any
 
 import numpy as np
 
-from bake.types import BakeSettings, Light, Scene
-from jaxlm.errors import JaxlmError
+from jaxlm.bake.builtin import BUILTIN_SCENES
+from jaxlm.bake.normals import corner_normals
+from jaxlm.bake.transforms import rotate
+from jaxlm.bake.types import BakeSettings, Light, Scene
+from jaxlm.contracts.errors import JaxlmError
 
 MESH_SUFFIXES = (".obj", ".ply", ".glb", ".gltf", ".stl")
 LIGHT_COLOR_KEY = {"directional": "irradiance", "point": "intensity", "rect": "radiance", "sky": "radiance"}
@@ -62,69 +68,13 @@ BAKE_KEYS = {"resolution", "texels_per_unit", "bounces", "samples", "seed", "den
 TOP_KEYS = {"meshes", "lights", "bake"}
 DEFAULT_ALBEDO = 0.8
 DEFAULT_LIGHT_ALBEDO = 0.5
-SMOOTH_ANGLE_DEG = 30.0
-
-# Mitsuba 3's cornell_box(), rebuilt from its published numbers (mitsuba/python/util.py).
-_WHITE = [0.885809, 0.698859, 0.666422]
-_GREEN = [0.105421, 0.37798, 0.076425]
-_RED = [0.570068, 0.0430135, 0.0443706]
-
-
-def _translate(x, y, z):
-    m = np.eye(4)
-    m[:3, 3] = (x, y, z)
-    return m
-
-
-def _rotate(axis: str, degrees: float):
-    c, s = math.cos(math.radians(degrees)), math.sin(math.radians(degrees))
-    i, j = {"x": (1, 2), "y": (2, 0), "z": (0, 1)}[axis]
-    m = np.eye(4)
-    m[i, i], m[i, j], m[j, i], m[j, j] = c, -s, s, c
-    return m
-
-
-def _scale(x, y, z):
-    return np.diag([x, y, z, 1.0])
-
-
-def cornell_dict() -> dict:
-    """The built-in scene `cornell` as a scene dict (JSON-serializable).
-
-    Mitsuba 3's `cornell_box()`: five white/green/red walls (rectangles), a small and a large
-    box (cubes), the ceiling lamp as a rect light of radiance (18.387, 13.9873, 6.75357)
-    facing down (-y) with the white albedo, plus an lq-only point light so that hq and lq
-    differ. Bake settings: 256^2, one bounce, 64 samples.
-    """
-    shapes = [
-        ("rectangle", _translate(0, -1, 0) @ _rotate("x", -90), _WHITE),            # floor
-        ("rectangle", _translate(0, 1, 0) @ _rotate("x", 90), _WHITE),              # ceiling
-        ("rectangle", _translate(0, 0, -1), _WHITE),                                # back
-        ("rectangle", _translate(1, 0, 0) @ _rotate("y", -90), _GREEN),             # green wall
-        ("rectangle", _translate(-1, 0, 0) @ _rotate("y", 90), _RED),               # red wall
-        ("cube", _translate(0.335, -0.7, 0.38) @ _rotate("y", -17) @ _scale(0.3, 0.3, 0.3), _WHITE),
-        ("cube", _translate(-0.33, -0.4, -0.28) @ _rotate("y", 18.25) @ _scale(0.3, 0.61, 0.3), _WHITE),
-    ]
-    lamp = _translate(0, 0.99, 0.01) @ _rotate("x", 90) @ _scale(0.23, 0.19, 0.19)
-    return {
-        "meshes": [{"shape": s, "transform": np.round(t, 9).tolist(), "albedo": a} for s, t, a in shapes],
-        "lights": [
-            {"type": "rect", "transform": np.round(lamp, 9).tolist(), "radiance": [18.387, 13.9873, 6.75357],
-             "albedo": _WHITE},
-            {"type": "point", "position": [0.0, 0.5, 0.6], "intensity": [2.0, 2.0, 2.0], "configs": ["lq"]},
-        ],
-        "bake": {"resolution": 256, "bounces": 1, "samples": 64, "seed": 0, "denoise": True},
-    }
-
-
-BUILTIN_SCENES = {"cornell": cornell_dict}
 
 
 def builtin_scene(name: str) -> Scene:
-    """A built-in scene by name (`cornell`)."""
+    """A built-in scene by name (`cornell`); Scene.name records it."""
     if name not in BUILTIN_SCENES:
         raise JaxlmError(f"unknown built-in scene '{name}' (known: {', '.join(BUILTIN_SCENES)})")
-    return scene_from_dict(BUILTIN_SCENES[name](), base_dir=Path("."))
+    return dataclasses.replace(scene_from_dict(BUILTIN_SCENES[name](), base_dir=Path(".")), name=name)
 
 
 def load_scene(path_or_name: str | Path) -> Scene:
@@ -321,8 +271,8 @@ def _primitive(shape: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     if shape == "rectangle":
         return quad, faces, uv
     # Six faces: the +z quad moved to z=1 and rotated onto each axis direction.
-    rotations = [_rotate("x", 0), _rotate("x", 180), _rotate("y", 90), _rotate("y", -90),
-                 _rotate("x", -90), _rotate("x", 90)]
+    rotations = [rotate("x", 0), rotate("x", 180), rotate("y", 90), rotate("y", -90),
+                 rotate("x", -90), rotate("x", 90)]
     verts = [(r[:3, :3] @ (quad + [0, 0, 1]).T).T for r in rotations]
     return (np.concatenate(verts), np.concatenate([faces + 4 * i for i in range(6)]),
             np.tile(uv, (6, 1)))
@@ -421,61 +371,6 @@ def _rect_part(light: Light, albedo: np.ndarray, index: int) -> _Part:
     part = dataclasses.replace(part, vertices=v @ t[:3, :3].T + t[:3, 3])
     # The rectangle's winding faces cross(T e_x, T e_y), the emission normal, for any T.
     return part
-
-
-def face_normals(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Unit face normals (F, 3) float64 (zero for degenerate faces) and areas (F,) float64."""
-    tri = vertices[faces]
-    cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    length = np.linalg.norm(cross, axis=1)
-    normals = np.divide(cross, length[:, None], out=np.zeros_like(cross), where=length[:, None] > 0)
-    return normals, 0.5 * length
-
-
-def corner_normals(vertices: np.ndarray, faces: np.ndarray, file_normals: np.ndarray | None,
-                   angle_deg: float = SMOOTH_ANGLE_DEG) -> np.ndarray:
-    """(F, 3, 3) unit shading normal per face corner.
-
-    file_normals (V, 3) are used where finite and non-zero. Otherwise: the angle-weighted mean
-    normal of all faces sharing the corner's position (positions welded exactly, so UV seams
-    don't break smoothing), used only where within `angle_deg` of the face normal; else the
-    face normal. Weighting by corner angle makes a quad's diagonal irrelevant. Degenerate
-    faces get the mean normal (or +z if that is zero too), never NaN.
-    """
-    fn, area = face_normals(vertices, faces)
-    tri = vertices[faces]
-    angle = np.stack([_corner_angle(tri[:, c], tri[:, (c + 1) % 3], tri[:, (c + 2) % 3])
-                      for c in range(3)], axis=1)                 # (F, 3)
-    _, weld = np.unique(vertices, axis=0, return_inverse=True)
-    weld = weld.reshape(-1)
-    corner_vertex = weld[faces]                                   # (F, 3)
-    mean = np.zeros((weld.max() + 1 if len(weld) else 0, 3))
-    np.add.at(mean, corner_vertex.reshape(-1), (fn[:, None, :] * angle[..., None]).reshape(-1, 3))
-    smooth = _normalize(mean)[corner_vertex]                      # (F, 3, 3)
-    face = np.repeat(fn[:, None, :], 3, axis=1)
-    use_smooth = (np.einsum("fcx,fcx->fc", smooth, face) >= math.cos(math.radians(angle_deg)))
-    use_smooth |= area[:, None] == 0
-    normals = np.where(use_smooth[..., None], smooth, face)
-    if file_normals is not None:
-        given = _normalize(file_normals)[faces]
-        ok = np.linalg.norm(given, axis=2) > 0.5
-        normals = np.where(ok[..., None], given, normals)
-    bad = np.linalg.norm(normals, axis=2) < 0.5
-    normals[bad] = (0.0, 0.0, 1.0)
-    return normals
-
-
-def _corner_angle(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """(F,) angle at corners p (F, 3) between edges to a and b; 0 where an edge is zero."""
-    e1, e2 = _normalize(a - p), _normalize(b - p)
-    return np.arctan2(np.linalg.norm(np.cross(e1, e2), axis=1), np.einsum("fx,fx->f", e1, e2))
-
-
-def _normalize(v: np.ndarray) -> np.ndarray:
-    """Rows of v scaled to unit length; zero rows (and non-finite ones) become zero."""
-    length = np.linalg.norm(v, axis=-1, keepdims=True)
-    ok = np.isfinite(length) & (length > 0)
-    return np.divide(v, length, out=np.zeros_like(v), where=ok)
 
 
 def _concatenate(parts: list[_Part]) -> dict[str, np.ndarray]:

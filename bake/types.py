@@ -57,6 +57,7 @@ class Scene:
     face_light: (F,) int64 or None: index into `lights` of the rect light whose emitting quad
         a face is, -1 for ordinary faces. Rect lights are surfaces too (as in Mitsuba): they
         occlude and reflect with their albedo; emission is accounted by light sampling.
+    name: the built-in scene's name (e.g. "cornell"), "" for a scene or mesh file.
     """
 
     vertices: np.ndarray
@@ -68,6 +69,7 @@ class Scene:
     source_json: str = ""
     corner_normals: np.ndarray | None = None
     face_light: np.ndarray | None = None
+    name: str = ""
 
 
 @dataclass(frozen=True)

@@ -33,7 +33,7 @@ SAMPLED = {"samples": 1024, "denoise": False}
 
 def cornell(**bake) -> tuple[dict, Path]:
     """The built-in `cornell` scene dict (lamp hq+lq, point light lq only)."""
-    from jaxlm.bake.scene import cornell_dict
+    from jaxlm.bake.builtin import cornell_dict
 
     d = cornell_dict()
     d["bake"].update(bake)

@@ -73,7 +73,8 @@ def test_bad_noise_target_raises(target):
 @pytest.fixture(scope="module")
 def cornell_small():
     from jaxlm.bake.raster import rasterize
-    from jaxlm.bake.scene import cornell_dict, scene_from_dict
+    from jaxlm.bake.builtin import cornell_dict
+    from jaxlm.bake.scene import scene_from_dict
     from jaxlm.bake.trace import Tracer
     from jaxlm.bake.unwrap import unwrap
 
@@ -111,7 +112,8 @@ def test_adaptive_bake_spends_less_where_quiet_and_agrees_with_fixed(cornell_sma
 
 def test_bake_noise_target_setting_runs_adaptive_and_prints_the_spend():
     from jaxlm.bake.bake import bake_scene
-    from jaxlm.bake.scene import cornell_dict, scene_from_dict
+    from jaxlm.bake.builtin import cornell_dict
+    from jaxlm.bake.scene import scene_from_dict
 
     d = cornell_dict()
     d["bake"].update(resolution=32, samples=64, noise_target=0.5)

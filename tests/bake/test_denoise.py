@@ -206,7 +206,7 @@ def median_seed_noise(a, b):
 def cornell_gi():
     """The Cornell box, 1 bounce, its lamp plus a sky through the open side, 16 spp, two seeds:
     (results, denoised texels) per seed."""
-    from jaxlm.bake.scene import cornell_dict
+    from jaxlm.bake.builtin import cornell_dict
 
     d = cornell_dict()
     d["lights"].append({"type": "sky", "radiance": [0.4, 0.5, 0.6]})

@@ -1,13 +1,16 @@
-"""bake.scene: the scene JSON, its validation (one clear error, nothing written), `cornell`."""
+"""jaxlm.bake.scene, .builtin, .normals: the scene JSON, its validation (one clear error,
+nothing written), `cornell`, the mesh normals."""
 
 import json
 
 import numpy as np
 import pytest
 
-from bake.scene import builtin_scene, face_normals, load_scene, scene_from_dict, with_settings
+from jaxlm.bake.builtin import cornell_dict
+from jaxlm.bake.normals import corner_normals, face_normals
+from jaxlm.bake.scene import builtin_scene, load_scene, scene_from_dict, with_settings
 from jaxlm.cli import main
-from jaxlm.errors import JaxlmError
+from jaxlm.contracts.errors import JaxlmError
 
 QUAD_OBJ = """mtllib quad.mtl
 usemtl red
@@ -82,6 +85,31 @@ def test_bare_mesh_file_gets_a_default_sun(tmp_path):
     write_scene(tmp_path, {})
     scene = load_scene(tmp_path / "quad.obj")
     assert [l.type for l in scene.lights] == ["directional"]
+
+
+def test_builtin_scenes_are_named_and_files_are_not(tmp_path):
+    cornell = load_scene("cornell")
+    assert cornell.name == "cornell" and builtin_scene("cornell").name == "cornell"
+    assert with_settings(cornell, resolution=64).name == "cornell"
+    # The same scene read from a file (or a bare mesh) is a file scene: no name.
+    assert scene_from_dict(cornell_dict(), tmp_path).name == ""
+    assert load_scene(write_scene(tmp_path, cornell_dict())).name == ""
+    assert load_scene(tmp_path / "quad.obj").name == ""
+
+
+def test_normals_of_degenerate_faces_are_zero_or_plus_z_never_nan():
+    vertices = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [2, 0, 0]], np.float64)
+    faces = np.array([[0, 1, 2], [0, 1, 3], [0, 0, 0]])         # a triangle, a line, a point
+    normals, area = face_normals(vertices, faces)
+    np.testing.assert_array_equal(normals, [[0, 0, 1], [0, 0, 0], [0, 0, 0]])
+    np.testing.assert_array_equal(area, [0.5, 0.0, 0.0])
+    corners = corner_normals(vertices, faces, None)
+    assert np.isfinite(corners).all()
+    np.testing.assert_allclose(np.linalg.norm(corners, axis=2), 1.0)
+    # File normals that are zero or NaN fall back to the computed ones.
+    given = np.array([[0, 0, 0], [np.nan, 0, 0], [0, 0, 2], [0, 0, 1]], np.float64)
+    np.testing.assert_array_equal(corner_normals(vertices, faces, given)[0],
+                                  [corners[0, 0], corners[0, 1], [0, 0, 1]])
 
 
 def test_with_settings_overrides_and_validates():

@@ -1,13 +1,13 @@
-"""bake.unwrap, bake.raster, bake.frames: atlas, coverage, frames, RNM basis, anti-leak."""
+"""jaxlm.bake.unwrap, jaxlm.bake.raster, jaxlm.bake.frames: atlas, coverage, frames, RNM basis, anti-leak."""
 
 import numpy as np
 import pytest
 
-from bake.frames import RNM_TANGENT_SPACE, rnm_basis, tangent_frames, texture_tangents
-from bake.raster import BARY_INSET, cover, rasterize, sample_geometry
-from bake.scene import builtin_scene, scene_from_dict, with_settings
-from bake.trace import Tracer
-from bake.unwrap import unwrap
+from jaxlm.bake.frames import RNM_TANGENT_SPACE, rnm_basis, tangent_frames, texture_tangents
+from jaxlm.bake.raster import BARY_INSET, cover, rasterize, sample_geometry
+from jaxlm.bake.scene import builtin_scene, scene_from_dict, with_settings
+from jaxlm.bake.trace import Tracer
+from jaxlm.bake.unwrap import unwrap
 
 
 def test_cover_quad_owns_every_texel_once():
@@ -124,7 +124,7 @@ def test_antileak_moves_floor_samples_out_of_the_box(tmp_path):
 
 
 def test_degenerate_and_coincident_faces_bake_without_nan(tmp_path):
-    from bake.bake import bake_scene
+    from jaxlm.bake.bake import bake_scene
 
     d = floor_with_box()
     d["meshes"].append(dict(d["meshes"][0]))                     # a coincident floor
@@ -142,7 +142,7 @@ def test_degenerate_and_coincident_faces_bake_without_nan(tmp_path):
 
 @pytest.mark.parametrize("scale", [1e-3, 1e4])
 def test_scene_scale_changes_nothing(tmp_path, scale):
-    from bake.bake import bake_scene
+    from jaxlm.bake.bake import bake_scene
 
     unit = bake_scene(scene_from_dict(floor_with_box(1.0), tmp_path), progress=False, log=None)
     scaled_scene = scene_from_dict(floor_with_box(scale), tmp_path)
@@ -165,7 +165,7 @@ def test_scene_scale_changes_nothing(tmp_path, scale):
 
 
 def test_resolution_too_small_for_the_charts_is_an_error():
-    from jaxlm.errors import JaxlmError
+    from jaxlm.contracts.errors import JaxlmError
 
     scene = builtin_scene("cornell")
     with pytest.raises(JaxlmError, match="too many charts"):

@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from jaxlm.contracts.arrays import unit_and_length, unit_or_zero
+
 # Valve's RNM basis in tangent space (x = tangent, y = bitangent, z = normal).
 RNM_TANGENT_SPACE = np.array([
     [0.81649661, 0.0, 0.57735026],
@@ -19,13 +21,6 @@ RNM_TANGENT_SPACE = np.array([
     [-0.40824822, -0.70710677, 0.57735026],
 ])
 _PARALLEL = 0.999
-
-
-def _unit(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Rows scaled to unit length, and the original lengths (zero rows stay zero)."""
-    length = np.linalg.norm(v, axis=-1, keepdims=True)
-    ok = np.isfinite(length) & (length > 0)
-    return np.divide(v, length, out=np.zeros_like(v), where=ok), np.where(ok, length, 0.0)[..., 0]
 
 
 def texture_tangents(vertices: np.ndarray, faces: np.ndarray, tex_uv: np.ndarray | None
@@ -61,13 +56,13 @@ def tangent_frames(normal: np.ndarray, tangent_hint: np.ndarray, sign: np.ndarra
     Returns tangent (N, 3), bitangent (N, 3) float64 with (t, b, n) orthonormal.
     """
     projected = tangent_hint - normal * np.einsum("nx,nx->n", tangent_hint, normal)[:, None]
-    tangent, length = _unit(projected)
+    tangent, length = unit_and_length(projected)
     hint_length = np.linalg.norm(tangent_hint, axis=1)
     use_world = ~(length > 1e-6 * np.maximum(hint_length, 1e-300))
     if use_world.any():
         n = normal[use_world]
         up = np.where((np.abs(n[:, 1]) > _PARALLEL)[:, None], [0.0, 0.0, 1.0], [0.0, 1.0, 0.0])
-        tangent[use_world] = _unit(np.cross(up, n))[0]
+        tangent[use_world] = unit_or_zero(np.cross(up, n))
     bitangent = np.cross(normal, tangent) * np.where(use_world, 1.0, sign)[:, None]
     return tangent, bitangent
 

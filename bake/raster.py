@@ -22,10 +22,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from bake.frames import rnm_basis, tangent_frames, texture_tangents
-from bake.trace import Tracer
-from bake.types import Samples, Scene
-from bake.unwrap import Unwrap
+from jaxlm.bake.frames import rnm_basis, tangent_frames, texture_tangents
+from jaxlm.bake.normals import face_normals
+from jaxlm.bake.trace import Tracer
+from jaxlm.bake.types import Samples, Scene
+from jaxlm.bake.unwrap import Unwrap
+from jaxlm.contracts.arrays import unit_and_length
 
 CHUNK = 1 << 20          # candidate texels per chunk
 EDGE_TOL = 1e-9          # barycentric slack: centres on an edge count as inside
@@ -202,12 +204,6 @@ def cover(uv_pixels: np.ndarray, atlas_size: tuple[int, int], world_area: np.nda
     return Coverage(face=face, texel_xy=texel_xy, bary=bary)
 
 
-def _normalize(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    length = np.linalg.norm(v, axis=1, keepdims=True)
-    ok = np.isfinite(length) & (length > 0)
-    return np.divide(v, length, out=np.zeros_like(v), where=ok), ok[:, 0]
-
-
 def texel_world_size(world_area: np.ndarray, uv_pixels: np.ndarray) -> np.ndarray:
     """(F,) float64 world length of one texel side on each face: sqrt(area / texel area).
 
@@ -281,9 +277,7 @@ def sample_geometry(vertices: np.ndarray, faces: np.ndarray, corner_normals: np.
     uv (V', 2) in [0, 1] and uv_faces (F, 3): the lightmap unwrap, same face order.
     """
     tri = vertices[faces]                                     # (F, 3, 3)
-    cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    world_area = 0.5 * np.linalg.norm(cross, axis=1)
-    face_normal, face_ok = _normalize(cross)
+    face_normal, world_area = face_normals(vertices, faces)
     uv_pixels = uv[uv_faces] * np.asarray(atlas_size, dtype=np.float64)
     cov = cover(uv_pixels, atlas_size, world_area)
     hint, sign = texture_tangents(vertices, faces, tex_uv)
@@ -297,10 +291,10 @@ def sample_geometry(vertices: np.ndarray, faces: np.ndarray, corner_normals: np.
         f, w = cov.face[a:b], cov.bary[a:b]
         out["position"][a:b] = np.einsum("nc,ncx->nx", w, tri[f])
         if corner_normals is None:
-            normal, ok = face_normal[f], face_ok[f]
-        else:
-            normal, ok = _normalize(np.einsum("nc,ncx->nx", w, corner_normals[f]))
-        normal = np.where(ok[:, None], normal, face_normal[f])
+            normal = face_normal[f]
+        else:   # corner normals that cancel out fall back to the face normal
+            normal, length = unit_and_length(np.einsum("nc,ncx->nx", w, corner_normals[f]))
+            normal = np.where((length > 0)[:, None], normal, face_normal[f])
         normal[np.linalg.norm(normal, axis=1) == 0] = (0.0, 0.0, 1.0)
         tangent, bitangent = tangent_frames(normal, hint[f], sign[f])
         out["normal"][a:b], out["tangent"][a:b], out["bitangent"][a:b] = normal, tangent, bitangent

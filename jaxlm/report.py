@@ -16,27 +16,15 @@ from pathlib import Path
 
 import numpy as np
 
-from jaxlm.errors import JaxlmError
-from jaxlm.io import CONFIGS, atomic_path, load_baked
-from jaxlm import render as R
-from jaxlm.research import log_difference
+from jaxlm.contracts.baked import Baked
+from jaxlm.contracts.channels import LIGHTING, texture_columns
+from jaxlm.contracts.files import atomic_path
+from jaxlm.contracts.optimized import Optimized
+from jaxlm.render import Camera, changed_mask, png_bytes, render_all, shade
+from jaxlm.render.compare import lighting_map
+from jaxlm.studies.view_error import log_difference
 
-LIGHTING_MAPS = ("dom", "b0", "b1", "b2")   # the BC6H UF16 textures judged in log2(x+1)
 BAKED_KEYS = ("baked", "baked_path", "input")  # where report.json may record its input
-
-
-def load_report_json(out_dir: str | os.PathLike) -> dict:
-    """OUT/report.json as a dict; JaxlmError when missing or malformed."""
-    path = Path(out_dir) / "report.json"
-    if not path.is_file():
-        raise JaxlmError(f"{path}: no such file (is {out_dir} a `jaxlm optimize` output?)")
-    try:
-        report = json.loads(path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
-        raise JaxlmError(f"{path}: not valid JSON ({e})") from None
-    if not isinstance(report, dict):
-        raise JaxlmError(f"{path}: expected a JSON object at the top level")
-    return report
 
 
 def baked_path_of(report: dict, out_dir: str | os.PathLike) -> Path | None:
@@ -49,22 +37,20 @@ def baked_path_of(report: dict, out_dir: str | os.PathLike) -> Path | None:
 
 
 # ----------------------------------------------------------------------------- statistics
-def decoded_errors(baked: dict, out_dir: str | os.PathLike, optimized: dict,
-                   chunk: int = 1 << 21) -> dict[str, np.ndarray]:
-    """Per lighting texture "{config}_{map}", the per-texel error (float32 (N,)) of the
-    decoded optimized texture against the original texels: max over RGB of
+def decoded_errors(baked: Baked, optimized: Optimized, chunk: int = 1 << 21) -> dict[str, np.ndarray]:
+    """Per lighting texture (LIGHTING, the BC6H UF16 ones), the per-texel error (float32 (N,))
+    of the decoded optimized texture against the original texels: max over RGB of
     |log2(d+1) − log2(x+1)| (negatives as 0, as UF16 stores them). One texture at a time."""
-    texels, xy = baked["texels"], optimized["remap_xy"]
+    texels, xy = baked.texels, optimized.remap_xy
     errors = {}
-    for config in CONFIGS:
-        for name in LIGHTING_MAPS:
-            image = R.decode_map(out_dir, config, name, optimized["atlas_size"])
-            columns = R.channel_slice(config, name)
-            error = np.empty(len(texels), np.float32)
-            for a in range(0, len(texels), chunk):
-                b = min(a + chunk, len(texels))
-                error[a:b] = log_difference(image[xy[a:b, 1], xy[a:b, 0]], texels[a:b, columns])
-            errors[f"{config}_{name}"] = error
+    for texture in LIGHTING:
+        image = lighting_map(optimized, texture)
+        columns = texture_columns(texture)
+        error = np.empty(len(texels), np.float32)
+        for a in range(0, len(texels), chunk):
+            b = min(a + chunk, len(texels))
+            error[a:b] = log_difference(image[xy[a:b, 1], xy[a:b, 0]], texels[a:b, columns])
+        errors[texture] = error
     return errors
 
 
@@ -124,16 +110,15 @@ def error_histogram(errors: dict[str, np.ndarray]) -> bytes:
     return figure_png(fig)
 
 
-def cell_statistics_histograms(baked: dict) -> bytes:
-    """PNG: the study's four 4×4-cell statistics of the baked lighting (jaxlm.research)."""
+def cell_statistics_histograms(baked: Baked) -> bytes:
+    """PNG: the study's four 4×4-cell statistics of the baked lighting (jaxlm.studies.cells)."""
     from matplotlib.figure import Figure
 
-    from jaxlm import research
+    from jaxlm.studies.cells import lighting_cell_statistics, plot_cell_statistics
 
-    cells = research.atlas_cells(baked["texel_xy"])
-    stats = research.cell_statistics(baked["texels"][:, research.LIGHTING], cells)
+    cells, stats = lighting_cell_statistics(baked)
     fig = Figure(figsize=(16, 3.2))
-    research.plot_cell_statistics(fig.subplots(1, 4), stats, cells, "baked")
+    plot_cell_statistics(fig.subplots(1, 4), stats, cells, "baked")
     fig.tight_layout()
     return figure_png(fig)
 
@@ -192,45 +177,41 @@ td:first-child{text-align:left}figure{display:inline-block;margin:0 1em 1em 0}
 figcaption{font-size:85%;color:#555;max-width:640px}img{max-width:100%}"""
 
 
-def build_report(out_dir: str | os.PathLike, baked: dict | None = None, *,
-                 camera: R.Camera | None = None, size: tuple[int, int] = (384, 384),
+def build_report(optimized: Optimized, baked: Baked | None = None, *,
+                 camera: Camera | None = None, size: tuple[int, int] = (384, 384),
                  config: str = "hq", diff_tol: float = 0.02) -> str:
-    """The HTML page (str) for `out_dir`. Without `baked`, the renders and the error
-    histogram (which need the original texels and mesh) are left out and the page says so."""
-    report = load_report_json(out_dir)
-    optimized = R.load_optimized(out_dir)
-    sections = [f"<h2>Numbers (report.json)</h2>{json_tables(report)}",
+    """The HTML page (str) of a `jaxlm optimize` output, titled with where it was loaded
+    from. Without `baked`, the renders and the error histogram (which need the original
+    texels and mesh) are left out and the page says so."""
+    sections = [f"<h2>Numbers (report.json)</h2>{json_tables(optimized.report)}",
                 "<h2>Histograms</h2>",
-                _figure(group_size_histogram(optimized["group"]), "Group sizes of the merge: "
+                _figure(group_size_histogram(optimized.group), "Group sizes of the merge: "
                         "texels per group size (a texel alone is a group of 1).")]
     if baked is None:
         sections.append("<p><b>No baked.npz given</b> (report.json records none and --baked was "
                         "not passed): the error histogram and the renders are left out.</p>")
     else:
-        if len(baked["texels"]) != len(optimized["group"]):
-            raise JaxlmError(f"{out_dir}: optimized.npz has {len(optimized['group'])} texels, "
-                             f"the baked data has {len(baked['texels'])}")
-        sections.append(_figure(error_histogram(decoded_errors(baked, out_dir, optimized)),
+        optimized.merged.validate(n_texels=len(baked))
+        sections.append(_figure(error_histogram(decoded_errors(baked, optimized)),
                                 "Per-texel error of each decoded lighting texture against the "
                                 "original texels, in log2(x+1) (the RMSLE space)."))
         sections.append(_figure(cell_statistics_histograms(baked),
                                 "The baked lighting over 4×4 atlas cells (the study's Figs. 4–7; "
                                 "cells of several, not all equal texels)."))
-        renders = R.render_all(baked, optimized_dir=out_dir, camera=camera, size=size,
-                               config=config)
+        renders = render_all(baked, optimized=optimized, camera=camera, size=size, config=config)
         sections += [f"<h2>Only-lighting renders ({html.escape(config)})</h2>",
-                     _figure(R.png_bytes(renders.original), "Before: the original texels."),
-                     _figure(R.png_bytes(renders.optimized), "After: the decoded optimized textures "
+                     _figure(png_bytes(renders.original), "Before: the original texels."),
+                     _figure(png_bytes(renders.optimized), "After: the decoded optimized textures "
                              "(same exposure)."),
-                     _figure(R.png_bytes(renders.diff), f"Merged texels in red (group size > 1): "
+                     _figure(png_bytes(renders.diff), f"Merged texels in red (group size > 1): "
                              f"{100 * renders.changed_fraction:.1f}% of the visible pixels.")]
-        changed = R.changed_mask(renders.lit_original, renders.lit_decoded, diff_tol)
-        sections.append(_figure(R.png_bytes(R.shade(renders.view, renders.lit_original,
-                                                    renders.exposure, changed)),
+        changed = changed_mask(renders.lit_original, renders.lit_decoded, diff_tol)
+        sections.append(_figure(png_bytes(shade(renders.view, renders.lit_original,
+                                                renders.exposure, changed)),
                                 f"Red: the decoded lighting differs from the original by more than "
                                 f"{100 * diff_tol:g}% (merge and BC6H together): "
                                 f"{100 * changed.mean():.1f}% of the visible pixels."))
-    title = f"jaxlm report: {html.escape(str(out_dir))}"
+    title = f"jaxlm report: {html.escape(optimized.source)}"
     return (f"<!DOCTYPE html>\n<html><head><meta charset='utf-8'><title>{title}</title>"
             f"<style>{STYLE}</style></head><body><h1>{title}</h1>\n" + "\n".join(sections)
             + "\n</body></html>\n")
@@ -246,10 +227,10 @@ def write_report(out_dir: str | os.PathLike, output: str | os.PathLike,
 
     baked_path: the baked.npz; default the one report.json records. Returns the baked path used.
     """
-    report = load_report_json(out_dir)
-    path = Path(baked_path) if baked_path is not None else baked_path_of(report, out_dir)
-    baked = load_baked(path) if path is not None else None
-    page = build_report(out_dir, baked, **options)
+    optimized = Optimized.load(out_dir)
+    path = Path(baked_path) if baked_path is not None else baked_path_of(optimized.report, out_dir)
+    baked = Baked.load(path) if path is not None else None
+    page = build_report(optimized, baked, **options)
     with atomic_path(output) as tmp:
         tmp.write_text(page, encoding="utf-8")
     return path

@@ -12,7 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from jaxlm.io import CHANNELS, CONFIGS, MAPS, save_npz, write_json
+from jaxlm.contracts.channels import CHANNELS, CONFIGS, MAPS
+from jaxlm.contracts.files import save_npz, write_json
 
 RNM_TANGENT = np.array([[0.81649661, 0.0, 0.57735026],
                         [-0.40824822, 0.70710677, 0.57735026],
@@ -121,10 +122,12 @@ def dds_bytes(width: int, height: int, blocks: bytes, dxgi_format: int = 95) -> 
 
 
 def write_optimized(out: Path, baked: dict, group: np.ndarray) -> dict[str, np.ndarray]:
-    """Write OUT/optimized.npz and the lighting DDS files for `group` (int (N,)).
+    """Write a whole OUT folder for `group` (int (N,)): optimized.npz, the ten DDS files and
+    an empty report.json.
 
-    Each group's mean goes to its own 4×4 block of constant BC6H blocks (a row of blocks).
-    Returns the exact decoded per-texel values {"{config}_{map}": float32 (N, 3)}.
+    Each group's mean goes to its own 4×4 block of constant BC6H blocks (a row of blocks);
+    direction maps store x·0.5 + 0.5, as a BC6H UF16 direction map does. Returns the exact
+    decoded per-texel values of the lighting maps {"{config}_{map}": float32 (N, 3)}.
     """
     out.mkdir(parents=True, exist_ok=True)
     texels = baked["texels"].astype(np.float64)
@@ -134,14 +137,17 @@ def write_optimized(out: Path, baked: dict, group: np.ndarray) -> dict[str, np.n
     remap_xy = np.stack([4 * group + 1, np.full_like(group, 2)], axis=1).astype(np.int32)
     decoded = {}
     for c, config in enumerate(CONFIGS):
-        for m, key in enumerate(MAPS[1:], start=1):
+        for m, key in enumerate(MAPS):
             start = (c * len(MAPS) + m) * 3
-            blocks, values = zip(*(constant_block(np.maximum(v[start:start + 3], 0)) for v in merged))
+            stored = merged[:, start:start + 3] * 0.5 + 0.5 if key == "dir" else merged[:, start:start + 3]
+            blocks, values = zip(*(constant_block(np.maximum(v, 0)) for v in stored))
             (out / f"{config}_{key}.dds").write_bytes(dds_bytes(width, height, b"".join(blocks)))
-            decoded[f"{config}_{key}"] = np.array(values)[group]
+            if key != "dir":
+                decoded[f"{config}_{key}"] = np.array(values)[group]
     save_npz(out / "optimized.npz", {"group": group.astype(np.int32), "merged": merged,
                                      "remap_xy": remap_xy, "atlas_size": np.array([width, height], np.int32),
                                      "eps": np.float32(0.01), "abs_tol": np.float32(0.0)})
+    write_json(out / "report.json", {})
     return decoded
 
 

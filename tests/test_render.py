@@ -2,13 +2,18 @@
 
 from __future__ import annotations
 
+import dataclasses
+import json
+
 import numpy as np
 import pytest
 from PIL import Image
 
-from jaxlm import render as R
-from jaxlm.errors import JaxlmError
-from jaxlm.io import save_npz
+import jaxlm.render as R
+from jaxlm.contracts.baked import Baked
+from jaxlm.contracts.dds import BC7_UNORM
+from jaxlm.contracts.errors import JaxlmError
+from jaxlm.contracts.optimized import Optimized
 from synthetic_baked import quantized_groups, synthetic_baked, write_optimized
 
 CORNELL = R.BUILTIN_CAMERAS["cornell"]
@@ -16,33 +21,41 @@ SIZE = (96, 80)
 
 
 @pytest.fixture(scope="module")
-def baked() -> dict:
+def arrays() -> dict:
+    """The box as baked.npz members."""
     return synthetic_baked()
 
 
 @pytest.fixture(scope="module")
-def optimized(baked, tmp_path_factory):
-    """An OUT folder whose groups are texels equal after rounding hq b0 to 0.05."""
+def baked(arrays) -> Baked:
+    return Baked.from_arrays(arrays)
+
+
+@pytest.fixture(scope="module")
+def optimized(arrays, tmp_path_factory):
+    """(OUT folder, its Optimized, group, decoded lighting): groups of texels equal after
+    rounding hq b0 to 0.05."""
     out = tmp_path_factory.mktemp("out")
-    group = quantized_groups(baked["texels"], 0.05)
-    return out, group, write_optimized(out, baked, group)
+    group = quantized_groups(arrays["texels"], 0.05)
+    decoded = write_optimized(out, arrays, group)
+    return out, Optimized.load(out), group, decoded
 
 
 # ----------------------------------------------------------------------------- shading maths
 def test_rnm_weights_are_one_third_for_the_flat_normal(baked):
-    weights = R.rnm_weights(baked["normal"], baked["basis"])
+    weights = R.rnm_weights(baked.normal, baked.basis)
     np.testing.assert_allclose(weights, 1 / 3, atol=1e-6)
-    b = R.basis_irradiance(baked["texels"], "hq")
+    b = R.basis_irradiance(baked.texels, "hq")
     np.testing.assert_allclose(R.rnm_lighting(b, weights), b.mean(axis=1), rtol=1e-5, atol=1e-7)
 
 
 def test_rnm_weights_follow_the_normal_toward_a_basis_vector(baked):
     # n = b0: n·b1 = n·b2 = -1/3 are clamped to 0, so b0 takes all the weight (Valve's formula).
-    weights = R.rnm_weights(baked["basis"][:, 0], baked["basis"])
+    weights = R.rnm_weights(baked.basis[:, 0], baked.basis)
     np.testing.assert_allclose(weights, np.tile([1.0, 0.0, 0.0], (len(weights), 1)), atol=1e-6)
     # Tilted halfway from the normal toward b1: b1 weighs most, the weights still sum to 1.
-    tilted = baked["normal"] + baked["basis"][:, 1]
-    weights = R.rnm_weights(tilted / np.linalg.norm(tilted, axis=1, keepdims=True), baked["basis"])
+    tilted = baked.normal + baked.basis[:, 1]
+    weights = R.rnm_weights(tilted / np.linalg.norm(tilted, axis=1, keepdims=True), baked.basis)
     assert (weights.argmax(axis=1) == 1).all()
     np.testing.assert_allclose(weights.sum(axis=1), 1.0, atol=1e-6)
 
@@ -83,8 +96,11 @@ def test_cornell_camera_matches_mitsuba_sensor():
 
 
 def test_default_camera_is_builtin_for_cornell_and_automatic_otherwise(baked):
-    assert R.default_camera({**baked, "scene_json": np.array('{"name": "cornell"}')}) == CORNELL
-    vertices = baked["mesh_vertices"].astype(np.float64)
+    assert R.default_camera(dataclasses.replace(baked, scene_name="cornell")) == CORNELL
+    # Only scene_name counts: a scene file (""), or an older bake without it (None), is framed.
+    assert baked.scene_name is None
+    assert R.default_camera(dataclasses.replace(baked, scene_name="")) == R.default_camera(baked)
+    vertices = baked.mesh_vertices.astype(np.float64)
     for size in ((64, 64), (128, 48), (40, 100)):
         camera = R.default_camera(baked, size)
         eye, target = np.array(camera.eye), np.array(camera.target)
@@ -116,24 +132,23 @@ def test_parse_camera():
 
 
 # ----------------------------------------------------------------------------- tracing
-def test_atlas_index_fills_uncovered_pixels_with_the_nearest_texel():
-    index = R.atlas_index(np.array([[0, 0], [3, 0]], np.int32), np.array([4, 1]))
-    np.testing.assert_array_equal(index, [[0, 0, 1, 1]])
-    with pytest.raises(JaxlmError, match="no texels"):
-        R.atlas_index(np.zeros((0, 2), np.int32), np.array([4, 4]))
+def traced_hits(baked: Baked, size: tuple[int, int]):
+    """The view from CORNELL, and for every pixel whether its ray hit the mesh (bool (H*W,))
+    and the hit points float64 (hits, 3), traced on their own."""
+    view = R.trace_view(baked, CORNELL, size)
+    origins, dirs = R.primary_rays(CORNELL, size)
+    prim, bary = R.trace_primary(baked.mesh_vertices, baked.mesh_faces, origins, dirs)
+    hit = prim >= 0
+    np.testing.assert_array_equal(hit, view.hit.reshape(-1))
+    corners = baked.mesh_vertices[baked.mesh_faces[prim[hit]]].astype(np.float64)
+    u, v = bary[hit, :1], bary[hit, 1:]
+    return view, hit, (1 - u - v) * corners[:, 0] + u * corners[:, 1] + v * corners[:, 2]
 
 
 def test_each_pixel_reads_the_texel_under_its_hit_point(baked):
-    view = R.trace_view(baked, CORNELL, SIZE)
-    origins, dirs = R.primary_rays(CORNELL, SIZE)
-    prim, bary = R.trace_primary(baked["mesh_vertices"], baked["mesh_faces"], origins, dirs)
-    hit = prim >= 0
-    np.testing.assert_array_equal(hit, view.hit.reshape(-1))
+    view, hit, points = traced_hits(baked, SIZE)
     assert hit.mean() > 0.7          # the box fills most of the (wider than tall) view
-    corners = baked["mesh_vertices"][baked["mesh_faces"][prim[hit]]].astype(np.float64)
-    u, v = bary[hit, :1], bary[hit, 1:]
-    points = (1 - u - v) * corners[:, 0] + u * corners[:, 1] + v * corners[:, 2]
-    texel_pos = baked["position"][view.texel.reshape(-1)[hit]]
+    texel_pos = baked.position[view.texel.reshape(-1)[hit]]
     half_diagonal = np.sqrt(2) / 2 * 2 / 24   # 24 texels over a 2-unit wall
     assert np.linalg.norm(points - texel_pos, axis=1).max() <= half_diagonal + 1e-4
 
@@ -162,18 +177,17 @@ def test_lq_differs_from_hq(baked):
 
 
 # ----------------------------------------------------------------------------- optimized sources
-def test_optimized_texels_read_the_decoded_dds_through_remap(baked, optimized):
-    out, group, decoded = optimized
-    data = R.load_optimized(out)
+def test_optimized_texels_read_the_decoded_dds_through_remap(optimized):
+    _, data, group, decoded = optimized
     rows = np.arange(len(group))
-    values = R.optimized_texels(out, data, "lq", rows)
+    values = R.optimized_texels(data, "lq", rows)
     for k in range(3):
         np.testing.assert_array_equal(values[:, k], decoded[f"lq_b{k}"])
 
 
-def test_unmerged_optimized_output_renders_like_the_original(baked, tmp_path):
-    write_optimized(tmp_path, baked, np.arange(len(baked["texels"]), dtype=np.int32))
-    renders = R.render_all(baked, optimized_dir=tmp_path, camera=CORNELL, size=SIZE)
+def test_unmerged_optimized_output_renders_like_the_original(arrays, baked, tmp_path):
+    write_optimized(tmp_path, arrays, np.arange(len(baked), dtype=np.int32))
+    renders = R.render_all(baked, optimized=Optimized.load(tmp_path), camera=CORNELL, size=SIZE)
     # Only the 10-bit BC6H endpoint quantization separates them: at most a level or two.
     assert np.abs(renders.optimized.astype(int) - renders.original).max() <= 2
     assert renders.changed_fraction == 0.0
@@ -181,8 +195,8 @@ def test_unmerged_optimized_output_renders_like_the_original(baked, tmp_path):
 
 
 def test_diff_marks_exactly_the_merged_texels_in_red(baked, optimized):
-    out, group, _ = optimized
-    renders = R.render_all(baked, optimized_dir=out, camera=CORNELL, size=SIZE)
+    _, data, group, _ = optimized
+    renders = R.render_all(baked, optimized=data, camera=CORNELL, size=SIZE)
     view = R.trace_view(baked, CORNELL, SIZE)
     merged = np.bincount(group)[group] > 1
     expected = np.zeros(view.texel.shape, bool)
@@ -196,56 +210,59 @@ def test_diff_marks_exactly_the_merged_texels_in_red(baked, optimized):
 
 
 def test_diff_error_mode_uses_the_tolerance(baked, optimized):
-    out, _, _ = optimized
-    loose = R.render_all(baked, optimized_dir=out, camera=CORNELL, size=SIZE,
+    _, data, _, _ = optimized
+    loose = R.render_all(baked, optimized=data, camera=CORNELL, size=SIZE,
                          diff_mode="error", diff_tol=1e9)
-    strict = R.render_all(baked, optimized_dir=out, camera=CORNELL, size=SIZE,
+    strict = R.render_all(baked, optimized=data, camera=CORNELL, size=SIZE,
                           diff_mode="error", diff_tol=0.0)
     assert loose.changed_fraction == 0.0 and strict.changed_fraction > 0.9
 
 
 def test_render_picks_the_requested_view(baked, optimized):
-    out, _, _ = optimized
-    renders = R.render_all(baked, optimized_dir=out, camera=CORNELL, size=SIZE)
-    np.testing.assert_array_equal(R.render(baked, optimized_dir=out, camera=CORNELL, size=SIZE),
+    _, data, _, _ = optimized
+    renders = R.render_all(baked, optimized=data, camera=CORNELL, size=SIZE)
+    np.testing.assert_array_equal(R.render(baked, optimized=data, camera=CORNELL, size=SIZE),
                                   renders.optimized)
-    np.testing.assert_array_equal(R.render(baked, optimized_dir=out, camera=CORNELL, size=SIZE,
+    np.testing.assert_array_equal(R.render(baked, optimized=data, camera=CORNELL, size=SIZE,
                                            diff=True), renders.diff)
 
 
 # ----------------------------------------------------------------------------- bad input
 @pytest.mark.parametrize("change, message", [
     (lambda b: b.pop("mesh_uv"), "lacks 'mesh_uv'"),
+    (lambda b: b.pop("basis"), "lacks 'basis'"),
     (lambda b: b.update(mesh_faces=b["mesh_faces"] + 1000), "out of range"),
-    (lambda b: b.update(mesh_faces=np.zeros((0, 3), np.int32)), "no faces"),
+    (lambda b: b.update(mesh_faces=np.zeros((0, 3), np.int32), mesh_albedo=np.zeros((0, 3), np.float32)),
+     "no faces"),
     (lambda b: b.update(mesh_uv=b["mesh_uv"][:-1]), "mesh_uv"),
     (lambda b: b["mesh_vertices"].__setitem__((0, 0), np.nan), "NaN"),
     (lambda b: b.update(basis=b["basis"][:, :2]), "basis"),
 ])
-def test_bad_baked_mesh_is_one_clear_error(baked, change, message):
-    broken = {k: np.array(v, copy=True) for k, v in baked.items()}
+def test_bad_baked_mesh_is_one_clear_error(arrays, change, message):
+    """Baked.from_arrays rejects a malformed mesh; render, a Baked it cannot draw."""
+    broken = {k: np.array(v, copy=True) for k, v in arrays.items()}
     change(broken)
     with pytest.raises(JaxlmError, match=message):
-        R.render(broken, camera=CORNELL, size=SIZE)
+        R.render(Baked.from_arrays(broken), camera=CORNELL, size=SIZE)
 
 
-def test_bad_optimized_folder_is_one_clear_error(baked, optimized, tmp_path):
+def test_a_baked_without_its_mesh_cannot_render(baked):
+    with pytest.raises(JaxlmError, match="lacks 'mesh_vertices', needed to render"):
+        R.render(dataclasses.replace(baked, mesh_vertices=None), size=SIZE)
+
+
+def test_bad_optimized_output_is_one_clear_error(arrays, baked, optimized, tmp_path):
     with pytest.raises(JaxlmError, match="needs an optimized"):
         R.render(baked, diff=True, camera=CORNELL, size=SIZE)
-    with pytest.raises(JaxlmError, match="no such file"):
-        R.render(baked, optimized_dir=tmp_path, camera=CORNELL, size=SIZE)
-    small = {k: (v[:10] if k in ("texels", "texel_xy") else v) for k, v in baked.items()}
+    small = {k: (v[:10] if k in ("texels", "texel_xy") else v) for k, v in arrays.items()}
     write_optimized(tmp_path, small, np.arange(10, dtype=np.int32))
-    with pytest.raises(JaxlmError, match="10 texels"):
-        R.render(baked, optimized_dir=tmp_path, camera=CORNELL, size=SIZE)
-    out, _, _ = optimized
-    broken = tmp_path / "broken"
-    broken.mkdir()
-    for f in out.iterdir():
-        (broken / f.name).write_bytes(f.read_bytes())
-    (broken / "hq_b1.dds").write_bytes(b"DDS garbage")
-    with pytest.raises(JaxlmError, match="hq_b1.dds: cannot decode"):
-        R.render(baked, optimized_dir=broken, camera=CORNELL, size=SIZE)
+    with pytest.raises(JaxlmError, match="'group' has 10 rows"):
+        R.render(baked, optimized=Optimized.load(tmp_path), camera=CORNELL, size=SIZE)
+    _, data, _, _ = optimized
+    as_bc7 = dataclasses.replace(data.textures["hq_b1"], dxgi_format=BC7_UNORM)
+    not_bc6h = dataclasses.replace(data, textures={**data.textures, "hq_b1": as_bc7})
+    with pytest.raises(JaxlmError, match="hq_b1 is DXGI format 98, expected a BC6H"):
+        R.render(baked, optimized=not_bc6h, camera=CORNELL, size=SIZE)
 
 
 # ----------------------------------------------------------------------------- CLI
@@ -256,58 +273,45 @@ def test_cli_writes_png_and_fails_cleanly(baked, optimized, tmp_path, monkeypatc
     monkeypatch.setattr(cli, "SUBCOMMANDS", ("render",))  # independent of the other commands
 
     path = tmp_path / "baked.npz"
-    save_npz(path, baked)
+    baked.save(path)
     png = tmp_path / "view.png"
-    out, _, _ = optimized
+    out, data, _, _ = optimized
     assert main(["render", str(path), "--optimized", str(out), "--diff", "--size", "64x48",
                  "--camera", "0,0,3.9,0,0,0,39.3077", "-o", str(png)]) == 0
     image = np.asarray(Image.open(png))
-    expected = R.render(baked, optimized_dir=out, diff=True, camera=CORNELL, size=(64, 48))
+    expected = R.render(baked, optimized=data, diff=True, camera=CORNELL, size=(64, 48))
     np.testing.assert_array_equal(image, expected)
 
     bad = tmp_path / "bad.png"
-    for argv in (["--diff"], ["--camera", "1,2"], ["--size", "0x5"], ["--config", "hq", "--optimized", str(tmp_path / "none")]):
+    broken = tmp_path / "broken"
+    broken.mkdir()
+    for f in out.iterdir():
+        (broken / f.name).write_bytes(f.read_bytes())
+    (broken / "hq_b1.dds").write_bytes(b"DDS garbage")
+    for argv in (["--diff"], ["--camera", "1,2"], ["--size", "0x5"],
+                 ["--config", "hq", "--optimized", str(tmp_path / "none")],
+                 ["--optimized", str(broken)]):
         assert main(["render", str(path), "-o", str(bad), *argv]) == 2
         assert not bad.exists()
     assert main(["render", str(tmp_path / "missing.npz"), "-o", str(bad)]) == 2
     assert not bad.exists()
 
 
-def test_scene_name_recognises_the_builtin_cornell_scene_json(baked):
-    import json
-
-    from bake.scene import builtin_scene, with_settings
-
-    scene = with_settings(builtin_scene("cornell"), resolution=32)
-    assert R.scene_name({"scene_json": np.array(scene.source_json)}) == "cornell"
-    other = json.loads(scene.source_json)
-    other["lights"] = other["lights"][:1]
-    assert R.scene_name({"scene_json": np.array(json.dumps(other))}) is None
-    assert R.scene_name({"scene_json": np.array("not json")}) is None
-    assert R.scene_name(baked) == "box"
-
-
 @pytest.mark.slow
 def test_real_cornell_bake_renders_with_mitsubas_camera_and_the_right_texels():
     """The baker's mesh_uv/texel_xy contract, read through render's UV → texel lookup: every
     pixel reads a texel within about a texel of its hit point, from Mitsuba's camera."""
-    from jaxlm.research import bake_cornell
+    from jaxlm.studies.bakes import bake_cornell
 
     baked = bake_cornell(64)
-    assert R.scene_name(baked) == "cornell" and R.default_camera(baked) == CORNELL
+    assert baked.scene_name == "cornell" and R.default_camera(baked) == CORNELL
     size = (64, 64)
-    view = R.trace_view(baked, CORNELL, size)
-    origins, dirs = R.primary_rays(CORNELL, size)
-    prim, bary = R.trace_primary(baked["mesh_vertices"], baked["mesh_faces"], origins, dirs)
-    hit = prim >= 0
+    view, hit, points = traced_hits(baked, size)
     assert hit.mean() > 0.85
-    corners = baked["mesh_vertices"][baked["mesh_faces"][prim[hit]]].astype(np.float64)
-    u, v = bary[hit, :1], bary[hit, 1:]
-    points = (1 - u - v) * corners[:, 0] + u * corners[:, 1] + v * corners[:, 2]
-    tri = baked["mesh_vertices"][baked["mesh_faces"]].astype(np.float64)
+    tri = baked.mesh_vertices[baked.mesh_faces].astype(np.float64)
     area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1).sum()
-    texel = np.sqrt(area / len(baked["texels"]))
-    distance = np.linalg.norm(points - baked["position"][view.texel.reshape(-1)[hit]], axis=1) / texel
+    texel = np.sqrt(area / len(baked))
+    distance = np.linalg.norm(points - baked.position[view.texel.reshape(-1)[hit]], axis=1) / texel
     assert np.median(distance) < 0.6 and np.percentile(distance, 99) < 1.5
     # Mitsuba's layout seen from its camera: the left of the image is world -x.
     column = np.tile(np.arange(size[0]), size[1])[hit]
@@ -316,18 +320,17 @@ def test_real_cornell_bake_renders_with_mitsubas_camera_and_the_right_texels():
     assert len(np.unique(image.reshape(-1, 3), axis=0)) > 100   # lit, not flat
 
 
-def test_lamp_faces_show_as_emitters_in_the_configs_they_light(baked):
-    import json
-
-    lamp = {**baked, "mesh_light": np.array([0 if f in (2, 3) else -1 for f in range(10)], np.int32),
-            "scene_json": np.array(json.dumps({"lights": [
-                {"type": "rect", "radiance": [1.0, 2.0, 3.0], "configs": ["hq"]}]}))}
+def test_lamp_faces_show_as_emitters_in_the_configs_they_light(arrays, baked):
+    lamp = Baked.from_arrays({
+        **arrays, "mesh_light": np.array([0 if f in (2, 3) else -1 for f in range(10)], np.int32),
+        "scene_json": np.array(json.dumps({"lights": [
+            {"type": "rect", "radiance": [1.0, 2.0, 3.0], "configs": ["hq"]}]}))})
     view = R.trace_view(lamp, CORNELL, SIZE)
     on_lamp = np.isin(view.face[view.hit], (2, 3))      # faces 2, 3: the ceiling quad
     assert on_lamp.any() and not on_lamp.all()
-    hq = R.view_lighting(view, lamp, lamp["texels"], "hq")
-    plain = R.view_lighting(view, baked, baked["texels"], "hq")
+    hq = R.view_lighting(view, lamp, lamp.texels, "hq")
+    plain = R.view_lighting(view, baked, baked.texels, "hq")
     np.testing.assert_allclose(hq[on_lamp], np.tile(np.pi * np.array([1, 2, 3]), (on_lamp.sum(), 1)), rtol=1e-6)
     np.testing.assert_array_equal(hq[~on_lamp], plain[~on_lamp])
-    np.testing.assert_array_equal(R.view_lighting(view, lamp, lamp["texels"], "lq"),
-                                  R.view_lighting(view, baked, baked["texels"], "lq"))
+    np.testing.assert_array_equal(R.view_lighting(view, lamp, lamp.texels, "lq"),
+                                  R.view_lighting(view, baked, baked.texels, "lq"))

@@ -11,26 +11,35 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from jaxlm import report as REP
-from jaxlm.errors import JaxlmError
-from jaxlm.io import save_npz, write_json
+import jaxlm.report as REP
+from jaxlm.contracts.baked import Baked
+from jaxlm.contracts.channels import map_columns
+from jaxlm.contracts.errors import JaxlmError
+from jaxlm.contracts.files import save_npz, write_json
+from jaxlm.contracts.optimized import Optimized
 from synthetic_baked import quantized_groups, synthetic_baked, write_optimized
 
 OPTIONS = {"camera": None, "size": (64, 64)}
 
 
 @pytest.fixture(scope="module")
-def baked() -> dict:
-    return synthetic_baked(name="cornell")
+def arrays() -> dict:
+    """The box as baked.npz members, recorded as the built-in cornell (so its camera is used)."""
+    return {**synthetic_baked(), "scene_name": np.array("cornell")}
+
+
+@pytest.fixture(scope="module")
+def baked(arrays) -> Baked:
+    return Baked.from_arrays(arrays)
 
 
 @pytest.fixture()
-def out(baked, tmp_path):
-    """OUT with optimized.npz, the lighting DDS, report.json naming ../baked.npz (relative)."""
-    save_npz(tmp_path / "baked.npz", baked)
+def out(arrays, tmp_path):
+    """OUT with optimized.npz, the DDS files, report.json naming ../baked.npz (relative)."""
+    save_npz(tmp_path / "baked.npz", arrays)
     out = tmp_path / "out"
-    group = quantized_groups(baked["texels"], 0.05)
-    decoded = write_optimized(out, baked, group)
+    group = quantized_groups(arrays["texels"], 0.05)
+    decoded = write_optimized(out, arrays, group)
     write_json(out / "report.json", {
         "N": len(group), "M": int(group.max()) + 1, "reduction": 1 - (group.max() + 1) / len(group),
         "baked": "baked.npz", "bytes": {"before": 1234, "after": 567},
@@ -67,12 +76,10 @@ def test_page_is_self_contained_with_numbers_histograms_and_renders(baked, out, 
 
 
 def test_decoded_errors_measure_the_dds_against_the_original(baked, out):
-    from jaxlm import render as R
-
     out_dir, group, decoded = out
-    errors = REP.decoded_errors(baked, out_dir, R.load_optimized(out_dir))
+    errors = REP.decoded_errors(baked, Optimized.load(out_dir))
     assert set(errors) == {f"{c}_{m}" for c in ("hq", "lq") for m in ("dom", "b0", "b1", "b2")}
-    original = baked["texels"][:, R.channel_slice("hq", "b1")].astype(np.float64)
+    original = baked.texels[:, map_columns("hq", "b1")].astype(np.float64)
     expected = np.abs(np.log2(decoded["hq_b1"].astype(np.float64) + 1)
                       - np.log2(np.maximum(original, 0) + 1)).max(axis=1)
     np.testing.assert_allclose(errors["hq_b1"], expected, rtol=1e-6)
@@ -80,11 +87,9 @@ def test_decoded_errors_measure_the_dds_against_the_original(baked, out):
     assert errors["hq_b0"][merged].mean() > errors["hq_b0"][~merged].mean()
 
 
-def test_unmerged_output_has_only_quantization_error(baked, tmp_path):
-    from jaxlm import render as R
-
-    write_optimized(tmp_path, baked, np.arange(len(baked["texels"]), dtype=np.int32))
-    errors = REP.decoded_errors(baked, tmp_path, R.load_optimized(tmp_path))
+def test_unmerged_output_has_only_quantization_error(arrays, baked, tmp_path):
+    write_optimized(tmp_path, arrays, np.arange(len(baked), dtype=np.int32))
+    errors = REP.decoded_errors(baked, Optimized.load(tmp_path))
     # 10-bit mode-11 endpoints step by 2^-5 relative at most: < 0.045 in log2 units.
     assert max(float(e.max()) for e in errors.values()) < 0.045
 
@@ -103,22 +108,22 @@ def test_without_baked_the_page_says_so(out, tmp_path):
 def test_explicit_baked_overrides_report_json(baked, out, tmp_path):
     out_dir, _, _ = out
     other = tmp_path / "elsewhere.npz"
-    save_npz(other, baked)
+    baked.save(other)
     assert REP.write_report(out_dir, tmp_path / "r.html", other, **OPTIONS) == other
 
 
-def test_bad_input_is_one_clear_error_and_writes_nothing(baked, out, tmp_path):
+def test_bad_input_is_one_clear_error_and_writes_nothing(arrays, out, tmp_path):
     out_dir, _, _ = out
     html_path = tmp_path / "r.html"
     with pytest.raises(JaxlmError, match="no such file"):
         REP.write_report(tmp_path / "nothing", html_path, **OPTIONS)
     small = {k: (v[:10] if k in ("texels", "texel_xy", "position", "normal", "basis") else v)
-             for k, v in baked.items()}
+             for k, v in arrays.items()}
     save_npz(tmp_path / "small.npz", small)
-    with pytest.raises(JaxlmError, match="texels"):
+    with pytest.raises(JaxlmError, match="'group' has .* rows, the texels 10"):
         REP.write_report(out_dir, html_path, tmp_path / "small.npz", **OPTIONS)
     (out_dir / "report.json").write_text("{not json")
-    with pytest.raises(JaxlmError, match="not valid JSON"):
+    with pytest.raises(JaxlmError, match="report.json: unreadable"):
         REP.write_report(out_dir, html_path, **OPTIONS)
     assert not html_path.exists()
 

@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import argparse
 
-from jaxlm.errors import JaxlmError
-from jaxlm.io import CONFIGS, load_baked
+from jaxlm.contracts.baked import Baked
+from jaxlm.contracts.channels import CONFIGS
+from jaxlm.contracts.errors import JaxlmError
+from jaxlm.contracts.optimized import Optimized
 
 
 def parse_size(text: str) -> tuple[int, int]:
@@ -53,16 +55,17 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from jaxlm import render
+    from jaxlm.render import parse_camera, render, write_png
 
-    camera = render.parse_camera(args.camera) if args.camera else None
+    camera = parse_camera(args.camera) if args.camera else None
     size = parse_size(args.size)
     if args.diff and not args.optimized:
         raise JaxlmError("--diff needs --optimized OUT to compare against")
-    baked = load_baked(args.baked)
-    image = render.render(baked, optimized_dir=args.optimized, camera=camera, diff=args.diff,
-                          size=size, config=args.config, diff_mode=args.diff_mode,
-                          diff_tol=args.diff_tol, threads=args.threads)
-    render.write_png(args.output, image)
+    baked = Baked.load(args.baked)
+    optimized = Optimized.load(args.optimized) if args.optimized else None
+    image = render(baked, optimized=optimized, camera=camera, diff=args.diff, size=size,
+                   config=args.config, diff_mode=args.diff_mode, diff_tol=args.diff_tol,
+                   threads=args.threads)
+    write_png(args.output, image)
     print(f"wrote {args.output} ({size[0]}x{size[1]})")
     return 0

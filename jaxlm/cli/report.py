@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from jaxlm.io import CONFIGS
+from jaxlm.contracts.channels import CONFIGS
 
 
 def register(subparsers) -> None:
@@ -30,12 +30,12 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from jaxlm import render, report
     from jaxlm.cli.render import parse_size
+    from jaxlm.render import parse_camera
+    from jaxlm.report import write_report
 
-    camera = render.parse_camera(args.camera) if args.camera else None
-    baked = report.write_report(args.out, args.output, args.baked, camera=camera,
-                                size=parse_size(args.size), config=args.config,
-                                diff_tol=args.diff_tol)
+    camera = parse_camera(args.camera) if args.camera else None
+    baked = write_report(args.out, args.output, args.baked, camera=camera, size=parse_size(args.size),
+                         config=args.config, diff_tol=args.diff_tol)
     print(f"wrote {args.output}" + ("" if baked else " (no baked.npz: numbers and groups only)"))
     return 0

@@ -1,0 +1,124 @@
+"""From per-texel RNM irradiances to an 8-bit image: Half-Life 2's blend of b0, b1, b2 by
+the surface normal, lamps shown as emitters, one exposure, Reinhard and sRGB."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from jaxlm.contracts.baked import Baked
+from jaxlm.contracts.channels import CONFIGS, map_columns
+from jaxlm.contracts.errors import JaxlmError
+from jaxlm.render.view import View
+
+BACKGROUND = np.array([24, 24, 32], np.uint8)   # misses: dark blue-grey, unlike any unlit wall
+DIFF_RED = np.array([1.0, 0.0, 0.0], np.float32)
+BASIS_MAPS = ("b0", "b1", "b2")
+
+
+def check_config(config: str) -> None:
+    """Raise JaxlmError unless `config` is one of CONFIGS."""
+    if config not in CONFIGS:
+        raise JaxlmError(f"config {config!r} is not one of {CONFIGS}")
+
+
+def rnm_weights(normal: np.ndarray, basis: np.ndarray) -> np.ndarray:
+    """Half-Life 2 RNM blend weights, float32 (P, 3).
+
+    normal: (P, 3) unit shading normal; basis: (P, 3, 3) world-space b_k per row. Following
+    Mitchell, McTaggart & Green, "Shading in Valve's Source Engine" (SIGGRAPH 2006 course,
+    ch. 8, doi:10.1145/1185657.1185832) as the Source SDK's lightmappedgeneric pixel shader
+    implements it: dp_k = saturate(n·B_k)², weights dp_k / Σ dp. Without a normal map n is
+    the surface normal, n_t = (0,0,1) in tangent space, so every weight is 1/3.
+    """
+    dp = np.clip(np.einsum("pj,pkj->pk", normal.astype(np.float32), basis.astype(np.float32)),
+                 0.0, 1.0) ** 2
+    total = dp.sum(axis=1, keepdims=True)
+    # A normal facing away from all three (never for the true normal) falls back to 1/3 each.
+    return np.where(total > 0, dp / np.maximum(total, 1e-30), np.float32(1 / 3)).astype(np.float32)
+
+
+def rnm_lighting(b: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """Σ_k w_k · b_k: b float32 (P, 3 basis, 3 rgb), weights (P, 3) → float32 (P, 3)."""
+    return np.einsum("pk,pkc->pc", weights, b).astype(np.float32)
+
+
+def basis_irradiance(texels: np.ndarray, config: str) -> np.ndarray:
+    """b0, b1, b2 of `config` from 30-channel rows: float32 (P, 30) → (P, 3, 3)."""
+    return np.stack([texels[:, map_columns(config, m)] for m in BASIS_MAPS], axis=1)
+
+
+def hit_lighting(view: View, baked: Baked, b: np.ndarray, config: str) -> np.ndarray:
+    """RNM lighting float32 (P, 3) of the hit pixels of `view` from their texels' basis
+    irradiances b float32 (P, 3, 3) (row-major hit order); lamps shown as emitters."""
+    rows = view.texel[view.hit]
+    weights = rnm_weights(baked.normal[rows], baked.basis[rows])
+    return with_emitters(view, baked, rnm_lighting(b, weights), config)
+
+
+def view_lighting(view: View, baked: Baked, texels: np.ndarray, config: str = "hq") -> np.ndarray:
+    """RNM lighting float32 (P, 3) of the hit pixels of `view`, read from `texels`
+    (float32 (N, 30), e.g. the baked texels or a modified copy); lamps shown as emitters."""
+    rows = view.texel[view.hit]
+    return hit_lighting(view, baked, basis_irradiance(np.asarray(texels)[rows], config), config)
+
+
+def with_emitters(view: View, baked: Baked, lighting: np.ndarray, config: str) -> np.ndarray:
+    """`lighting` (float32 (P, 3) of the hit pixels) with the pixels on a rect light's own
+    faces (baked mesh_light >= 0) set to π·radiance when the light is on in `config` —
+    what a white surface lit that brightly would show. Unchanged without mesh_light."""
+    if baked.mesh_light is None:
+        return lighting
+    lamp = baked.mesh_light[view.face[view.hit]]
+    if not (lamp >= 0).any():
+        return lighting
+    try:
+        lights = json.loads(baked.scene_json)["lights"]
+    except (KeyError, TypeError, json.JSONDecodeError):
+        return lighting
+    out = lighting.copy()
+    for index in np.unique(lamp[lamp >= 0]):
+        light = lights[index] if index < len(lights) else {}
+        if config in light.get("configs", CONFIGS) and "radiance" in light:
+            out[lamp == index] = np.pi * np.asarray(light["radiance"], np.float32)
+    return out
+
+
+def luminance(rgb: np.ndarray) -> np.ndarray:
+    """Rec. 709 luminance of float (..., 3)."""
+    return rgb @ np.array([0.2126, 0.7152, 0.0722], rgb.dtype)
+
+
+def auto_exposure(lighting: np.ndarray, percentile: float = 90.0) -> float:
+    """A scale that puts the `percentile`-th luminance of the lit pixels at 1.
+
+    lighting: float32 (P, 3) of the hit pixels. Unlit views get exposure 1.
+    """
+    lum = luminance(lighting.astype(np.float64))
+    lum = lum[lum > 0]
+    return 1.0 / float(np.percentile(lum, percentile)) if len(lum) else 1.0
+
+
+def tonemap(rgb: np.ndarray, exposure: float) -> np.ndarray:
+    """Reinhard x/(1+x) after exposure, then the sRGB transfer curve; float (..., 3) → uint8."""
+    x = np.maximum(rgb.astype(np.float64) * exposure, 0.0)
+    x = x / (1.0 + x)
+    srgb = np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
+    return np.clip(np.round(srgb * 255), 0, 255).astype(np.uint8)
+
+
+def shade(view: View, lighting: np.ndarray, exposure: float,
+          marked: np.ndarray | None = None) -> np.ndarray:
+    """Image of one lighting source: uint8 (H, W, 3).
+
+    lighting: float32 (P, 3) for the hit pixels view.hit (row-major order).
+    marked: optional bool (P,), those pixels are painted half red (the diff view).
+    """
+    image = np.empty(view.texel.shape + (3,), np.uint8)
+    image[:] = BACKGROUND
+    lit = tonemap(lighting, exposure)
+    if marked is not None:
+        lit[marked] = (0.5 * lit[marked] + 0.5 * 255 * DIFF_RED).astype(np.uint8)
+    image[view.hit] = lit
+    return image

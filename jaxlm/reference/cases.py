@@ -2,9 +2,8 @@
 
 Shared by tests/bake/test_bake_mitsuba.py and benchmarks/bake_vs_mitsuba.py. Every case bakes
 with the denoiser off: it checks the estimator; the denoised bake's bias is issue 6's test.
-The scenes are the repository's (tests/data/mitsuba_yard.json, benchmarks/scenes/monastery.json)
-and the shared level beside it; a case that needs a file outside the repository names it
-(`Case.requires`).
+The scenes are the repository's (jaxlm.reference.scenes) and the shared level beside it; a case
+that needs a file outside the repository names it (`Case.requires`).
 """
 
 from __future__ import annotations
@@ -21,11 +20,8 @@ import numpy as np
 from jaxlm.contracts.baked import Baked
 from jaxlm.contracts.channels import CONFIGS
 from jaxlm.reference import mitsuba
+from jaxlm.reference.scenes import MONASTERY_SCENE, SHARED_LEVEL, YARD_SCENE
 
-ROOT = Path(__file__).resolve().parents[2]
-DATA = ROOT / "tests" / "data"
-SCENES = ROOT / "benchmarks" / "scenes"
-MONASTERY = ROOT.parent / "shared" / "scenes" / "samurai_monastry.obj"
 DELTA_TOL, SAMPLED_TOL = 0.01, 0.05       # issue 2, section E
 SKY = {"type": "sky", "radiance": [0.3, 0.4, 0.6]}
 SAMPLED = {"samples": 1024, "denoise": False}
@@ -51,18 +47,18 @@ def cornell_delta(**bake) -> tuple[dict, Path]:
 def yard(extra_lights=(), **bake) -> tuple[dict, Path]:
     """tests/data/mitsuba_yard.json: ground, two boxes, an OBJ wedge; a sun, a point light in
     both configs and one in lq only."""
-    d = json.loads((DATA / "mitsuba_yard.json").read_text())
+    d = json.loads(YARD_SCENE.read_text())
     d["lights"] += list(extra_lights)
     d["bake"].update(bake)
-    return d, DATA
+    return d, YARD_SCENE.parent
 
 
 def monastery(**bake) -> tuple[dict, Path]:
     """benchmarks/scenes/monastery.json: the shared 125k-triangle level, a sun and three
     point lights (one lq only)."""
-    d = json.loads((SCENES / "monastery.json").read_text())
+    d = json.loads(MONASTERY_SCENE.read_text())
     d["bake"].update(bake)
-    return d, SCENES
+    return d, MONASTERY_SCENE.parent
 
 
 @dataclass(frozen=True)
@@ -87,7 +83,7 @@ CASES = {
     "yard-sky-bounce": Case(lambda: yard([SKY], resolution=48, bounces=1, **SAMPLED), SAMPLED_TOL,
                             slow=True, ref_spp=4096),
     "monastery-delta": Case(lambda: monastery(resolution=512, bounces=0, denoise=False), DELTA_TOL,
-                            slow=True, requires=MONASTERY),
+                            slow=True, requires=SHARED_LEVEL),
 }
 
 

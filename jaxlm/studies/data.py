@@ -12,8 +12,10 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+from jaxlm.reference.scenes import REPOSITORY
+
 BENCH_DATA_VARIABLE = "JAXLM_BENCH_DATA"
-DEFAULT_BENCH_DATA = Path(__file__).resolve().parents[2] / ".bench_data"
+DEFAULT_BENCH_DATA = REPOSITORY / ".bench_data"
 # Atlas sides of the monastery bakes that benchmarks, notebooks or tests read.
 MONASTERY_SIZES = (512, 900, 1024, 1600, 3500, 4800)
 BAKE_NOISE_ROWS = "bake_noise.json"   # benchmarks/bake_noise.py --json, read by accuracy_vs_time

@@ -4,9 +4,9 @@ point light, direct light only, at 1024^2 and 3500^2 (about 12 M texels, the stu
 Each size runs in its own subprocess so that its peak memory (ru_maxrss) is its own. Per size
 it prints texels, rays per effect, the direct pass's rays/s, wall time per stage (load, unwrap,
 bvh, raster incl. anti-leak, lighting, write) and peak memory; and, in the same process on the
-same machine, the raw embreex occlusion-ray rate (bake.trace.raw_occlusion_rate: random rays
+same machine, the raw embreex occlusion-ray rate (jaxlm.bake.trace.raw_occlusion_rate: random rays
 through the level; --raw-repeats runs before and as many after the bake, median), the ceiling
-of this stack. The direct pass traces in Embree packets of 8 (bake.embree), which embreex does
+of this stack. The direct pass traces in Embree packets of 8 (jaxlm.bake.embree), which embreex does
 not offer, so it can pass that ceiling. Three more rates tell where time goes: "in trace", the
 pass's rays over the time inside its tracing loop (ray building and Embree); raw on rays leaving
 the samples into their hemisphere; and "bake bare": the bake's own shadow rays (a sample of its
@@ -16,9 +16,10 @@ charts leave about half of a 3500^2 atlas to padding and block rounding).
 Goals (issue 2 F): the direct pass traces at >= 70% of the raw embreex rate; the 12 M-texel
 direct bake finishes in <= 3 min on 2 cores within 6 GB of peak memory.
 
-Run (heavy; serialize with the other helpers):
-    flock /tmp/jaxlm-heavy.lock python benchmarks/bake.py [--sizes 1024 3500] [--out-dir DIR]
---out-dir also keeps each bake as DIR/monastery_<size>.npz.
+Run from the repository root (heavy; serialize with the other helpers):
+    flock /tmp/jaxlm-heavy.lock python -m benchmarks.bake [--sizes 1024 3500] [--out-dir DIR]
+--out-dir also keeps each bake as DIR/monastery_<size>.npz (`python -m benchmarks.data` makes
+the benchmark data's bakes without the timing).
 """
 
 from __future__ import annotations
@@ -33,24 +34,21 @@ import sys
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
-SCENE = ROOT / "benchmarks" / "scenes" / "monastery.json"
+from jaxlm.reference.scenes import MONASTERY_SCENE
 
 
 def bake_ray_rate(tracer, scene, samples, total_rays: int, max_rays: int = 4_000_000) -> float:
-    """Bare embreex rate (bake.trace.occlusion_rate) on the bake's own shadow rays: those of
+    """Bare embreex rate (jaxlm.bake.trace.occlusion_rate) on the bake's own shadow rays: those of
     every k-th delta-pass chunk (k so that about max_rays rays are replayed), each chunk's rays
-    in the bake's order (light by light; bake.kernels.delta_light_rays builds the same rays as
+    in the bake's order (light by light; jaxlm.bake.kernels.delta_light_rays builds the same rays as
     the pass); total_rays: the bake's delta rays."""
     import numpy as np
 
-    from bake.direct import DeltaLights
-    from bake.kernels import delta_light_rays
-    from bake.lighting import DELTA_CHUNK
-    from bake.plan import make_plan
-    from bake.trace import occlusion_rate
+    from jaxlm.bake.direct import DeltaLights
+    from jaxlm.bake.kernels import delta_light_rays
+    from jaxlm.bake.lighting import DELTA_CHUNK
+    from jaxlm.bake.plan import make_plan
+    from jaxlm.bake.trace import occlusion_rate
 
     lights = DeltaLights.of(make_plan(scene))
     n = len(samples.position)
@@ -69,9 +67,10 @@ def bake_ray_rate(tracer, scene, samples, total_rays: int, max_rays: int = 4_000
 
 def child(size: int, scene_path: str, threads: int | None, out: str | None, raw_repeats: int) -> dict:
     """Bake one size in this process; returns the figures as a dict."""
-    from bake.bake import bake_scene, write_baked
-    from bake.scene import load_scene, with_settings
-    from bake.trace import Tracer, raw_occlusion_rate
+    from jaxlm.bake.bake import bake_scene
+    from jaxlm.bake.io import write_baked
+    from jaxlm.bake.scene import load_scene, with_settings
+    from jaxlm.bake.trace import Tracer, raw_occlusion_rate
 
     t0 = time.perf_counter()
     scene = with_settings(load_scene(scene_path), resolution=size, bounces=0)
@@ -83,10 +82,10 @@ def child(size: int, scene_path: str, threads: int | None, out: str | None, raw_
     stages = {"load": load_s, **result.timings}
     if out:
         t0 = time.perf_counter()
-        write_baked(out, result)
+        write_baked(out, result.baked())
         stages["write"] = time.perf_counter() - t0
     raw += [raw_occlusion_rate(tracer, seed=raw_repeats + i) for i in range(raw_repeats)]
-    # the same random rays in bake.embree's packets of 8 (what the direct pass traces with)
+    # the same random rays in jaxlm.bake.embree's packets of 8 (what the direct pass traces with)
     packets = [raw_occlusion_rate(tracer, seed=i, packets=True) for i in range(raw_repeats)]
     # the same ceiling on rays like the bake's: leaving the samples into their hemisphere
     surface = [raw_occlusion_rate(tracer, seed=i, position=result.samples.position,
@@ -131,11 +130,11 @@ def print_table(rows: list[dict]) -> None:
               f"{r['peak_rss_gb']:>8.2f}")
     print("direct Mray/s: delta-pass rays per wall second of the pass; in trace: the same rays "
           "counting only time inside its tracing loop (ray building + Embree packets);\nraw: "
-          "bake.trace.raw_occlusion_rate (random rays in the level's bounding box, median); "
+          "jaxlm.bake.trace.raw_occlusion_rate (random rays in the level's bounding box, median); "
           "ratio = direct / raw;\nsurf. raw: the same on rays "
           "leaving random samples into their normal's hemisphere (like the bake's shadow rays);\nbake "
           "bare: the bake's own shadow rays (every k-th chunk, ~4 M rays) traced by bare embreex "
-          "(median), ratio = direct / bake bare;\nraw pkt8: the raw random rays in bake.embree's "
+          "(median), ratio = direct / bake bare;\nraw pkt8: the raw random rays in jaxlm.bake.embree's "
           "packets of 8 (median), ratio = direct / raw pkt8.")
     print()
     for r in rows:
@@ -151,7 +150,7 @@ def print_table(rows: list[dict]) -> None:
         packet_ratio = r["direct_rays_per_s"] / r["raw_packet_rays_per_s"]
         print(f"goal {r['size']}: direct pass at {ratio:.0%} of raw embreex (goal >= 70%): "
               f"{'met' if ratio >= 0.7 else 'NOT met'}; at {packet_ratio:.0%} of the same random "
-              f"rays in bake.embree packets")
+              f"rays in jaxlm.bake.embree packets")
     for r in big:
         total = sum(r["stages"].values())
         print(f"goal {r['size']} ({r['texels']:,} texels): total {total:.0f} s (goal <= 180 s): "
@@ -162,7 +161,7 @@ def print_table(rows: list[dict]) -> None:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--sizes", type=int, nargs="+", default=[1024, 3500, 4800])
-    parser.add_argument("--scene", default=str(SCENE))
+    parser.add_argument("--scene", default=str(MONASTERY_SCENE))
     parser.add_argument("--threads", type=int, default=None, help="default: all cores")
     parser.add_argument("--out-dir", help="keep the bakes as OUT_DIR/monastery_<size>.npz")
     parser.add_argument("--raw-repeats", type=int, default=2)

@@ -1,10 +1,12 @@
 """BC6H encoder benchmark: speed, optax refinement, exhaustive mode-11 reference, direction formats.
 
-    flock /tmp/jaxlm-heavy.lock python benchmarks/bc6h.py [--baked /work/bench_data/monastery_1024.npz]
+Run from the repository root:
+    flock /tmp/jaxlm-heavy.lock python -m benchmarks.bc6h [--baked BAKED.npz | --monastery 1024]
 
-Blocks come from a real bake when --baked is given (texels scattered into the atlas by
-texel_xy; only fully covered 4×4 blocks are used) and from the synthetic lightmap-like
-images otherwise. Every table is printed; timings are medians of --repeats runs after a
+Blocks come from a real bake when --baked (a baked.npz) or --monastery (the monastery bake of
+that size in the benchmark data, jaxlm.studies.data.monastery_bake; `python -m benchmarks.data`
+makes it) is given (texels scattered into the atlas by texel_xy; only fully covered 4×4 blocks
+are used: jaxlm.studies.bc_blocks) and from the synthetic lightmap-like images otherwise. Every table is printed; timings are medians of --repeats runs after a
 warm-up (compilation excluded), on this machine's CPUs.
 """
 
@@ -21,60 +23,24 @@ import numpy as np
 from jaxlm import bc
 from jaxlm.bc import bc6h, layout
 from jaxlm.bc.synthetic import direction_image, lighting_image
+from jaxlm.contracts.baked import Baked
+from jaxlm.contracts.channels import CONFIGS, map_columns
+from jaxlm.studies.bc_blocks import atlas_blocks, lighting_blocks
+from jaxlm.studies.data import monastery_bake
+from jaxlm.studies.timing import median_time
 
-# First channel of each 3-channel map in the baked texels (CHANNELS order).
-MAP_CHANNEL = {f"{c}.{m}": 3 * i for i, (c, m) in
-               enumerate((c, m) for c in ("hq", "lq") for m in ("dir", "dom", "b0", "b1", "b2"))}
-DIRECTION_MAPS = {k: v for k, v in MAP_CHANNEL.items() if k.endswith(".dir")}
-LIGHTING_MAPS = {k: v for k, v in MAP_CHANNEL.items() if not k.endswith(".dir")}
 TEXTURE_BLOCKS = 750_000  # 12 M texels
-
-
-def median_time(fn, repeats: int) -> tuple[float, object]:
-    fn()  # warm-up: compile
-    times, result = [], None
-    for _ in range(repeats):
-        start = time.perf_counter()
-        result = fn()
-        times.append(time.perf_counter() - start)
-    return float(np.median(times)), result
 
 
 # ---------------------------------------------------------------- data
 
-def atlas_blocks(baked_path: str, first_channel: int) -> np.ndarray:
-    """Fully covered 4×4 blocks of one 3-channel map of a bake: float32 (B,16,3)."""
-    with np.load(baked_path) as z:
-        texels, xy, (w, h) = z["texels"], z["texel_xy"], z["atlas_size"]
-    image = np.zeros((h, w, 3), np.float32)
-    covered = np.zeros((h, w, 1), np.float32)
-    image[xy[:, 1], xy[:, 0]] = texels[:, first_channel:first_channel + 3]
-    covered[xy[:, 1], xy[:, 0]] = 1
-    h4, w4 = h // 4 * 4, w // 4 * 4
-    blocks = bc.image_to_blocks(image[:h4, :w4])
-    full = bc.image_to_blocks(covered[:h4, :w4]).min(axis=(1, 2)) > 0
-    return blocks[full]
-
-
-def lighting_blocks(baked: str | None, n: int, seed: int) -> tuple[np.ndarray, str]:
-    """n blocks of lighting maps (all eight maps pooled when baked), sampled with `seed`."""
-    rng = np.random.default_rng(seed)
-    if baked:
-        pool = np.concatenate([atlas_blocks(baked, c) for c in LIGHTING_MAPS.values()])
-        pool = pool[pool.max(axis=(1, 2)) > 0]   # all-black blocks are trivially exact
-        source = f"{baked} (8 lighting maps, {len(pool)} covered non-black blocks)"
-    else:
-        side = int(np.ceil(np.sqrt(n))) * 4
-        pool = bc.image_to_blocks(lighting_image(side, side, seed=seed))
-        source = f"synthetic lighting {side}x{side}"
-    return pool[rng.choice(len(pool), size=n, replace=len(pool) < n)], source
-
-
-def direction_images(baked: str | None, seed: int) -> tuple[list[np.ndarray], str]:
-    if baked:
-        strips = [atlas_blocks(baked, c) for c in DIRECTION_MAPS.values()]
+def direction_images(baked: Baked | None, seed: int) -> tuple[list[np.ndarray], str]:
+    """Direction maps to encode and where they come from: per config, the bake's fully covered
+    dir blocks as a 4-pixel-wide strip, or a synthetic 512² direction image (unlit: 0)."""
+    if baked is not None:
+        strips = [atlas_blocks(baked, map_columns(c, "dir")) for c in CONFIGS]
         return ([bc.blocks_to_image(s, 4, 4 * len(s)) for s in strips],
-                f"{baked} (2 direction maps, covered blocks)")
+                f"{baked.source} (2 direction maps, covered blocks)")
     image = direction_image(512, 512, seed=seed)
     image[lighting_image(512, 512, seed=seed + 1)[..., 0] < 0.01] = 0   # unlit: dir = 0
     return [image], "synthetic directions 512x512 (unlit texels = 0)"
@@ -325,7 +291,7 @@ def direction_table(baked, seed):
             cos = np.clip(np.sum(d * ref[lit], axis=1) / np.linalg.norm(ref[lit], axis=1), -1, 1)
             angles.append(np.degrees(np.arccos(cos)))
         a, d = np.concatenate(angles), np.concatenate(diffs)
-        print(f"{fmt:8s} {bc.DIRECTION_FORMATS[fmt][0]:4d} {a.mean():9.3f} "
+        print(f"{fmt:8s} {bc.DIRECTION_FORMATS[fmt]:4d} {a.mean():9.3f} "
               f"{np.percentile(a, 99):8.3f} {a.max():8.2f} {np.sqrt(np.mean(d ** 2)):9.5f} "
               f"{np.abs(d).max():9.4f} {secs / texels * 1e6:9.2f}")
     print("(first run of each format includes JIT compilation in s/Mtexel)")
@@ -334,7 +300,10 @@ def direction_table(baked, seed):
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--baked", help="baked.npz to take real blocks from (default: synthetic)")
+    source = parser.add_mutually_exclusive_group()
+    source.add_argument("--baked", help="baked.npz to take real blocks from (default: synthetic)")
+    source.add_argument("--monastery", type=int, metavar="SIZE",
+                        help="take them from the monastery bake of this size in the benchmark data")
     parser.add_argument("--speed-blocks", type=int, default=TEXTURE_BLOCKS,
                         help="blocks for the speed table (default: one 12 M-texel texture)")
     parser.add_argument("--blocks", type=int, default=16384, help="blocks for the refinement table")
@@ -350,15 +319,17 @@ def main() -> None:
                         help="sections to skip")
     args = parser.parse_args()
     print(f"jax {jax.__version__}, devices {jax.devices()}")
+    path = args.baked or (monastery_bake(args.monastery) if args.monastery else None)
+    baked = Baked.load(path) if path else None
     if "speed" not in args.skip:
-        speed_table(args.baked, args.speed_blocks, args.repeats, args.seed)
+        speed_table(baked, args.speed_blocks, args.repeats, args.seed)
     if "refine" not in args.skip:
-        refine_and_reference_tables(args.baked, args.blocks, args.exhaustive, args.repeats,
+        refine_and_reference_tables(baked, args.blocks, args.exhaustive, args.repeats,
                                     args.seed, args.grid, args.radius)
     if "two-region" not in args.skip:
-        two_region_table(args.baked, args.two_region_blocks, args.seed)
+        two_region_table(baked, args.two_region_blocks, args.seed)
     if "direction" not in args.skip:
-        direction_table(args.baked, args.seed)
+        direction_table(baked, args.seed)
 
 
 if __name__ == "__main__":

@@ -3,12 +3,16 @@
 Each run is a child process `python -m jaxlm optimize BAKED -o OUT --layout L -q`, timed
 wall-clock, with its peak memory from os.wait4 (ru_maxrss of that child alone); the numbers
 per stage come from its report.json. With --steps the block stage is also run in this
-process step by step, BC-encoding (jaxlm.bc) the eight lighting maps after each step to show
-the real error each step removes, next to the surrogate and the time.
+process step by step, BC-encoding (jaxlm.studies.bc_blocks.lighting_rmsle) the eight lighting
+maps after each step to show the real error each step removes, next to the surrogate and the time.
 
-  flock /tmp/jaxlm-heavy.lock python benchmarks/optimize.py /work/bench_data/monastery_1024.npz --steps
-  flock /tmp/jaxlm-heavy.lock python benchmarks/optimize.py /work/bench_data/monastery_3500.npz
-  flock /tmp/jaxlm-heavy.lock python benchmarks/optimize.py --synthetic 12000000 --layouts optimized
+Run from the repository root, on baked.npz files, the monastery bakes of the benchmark data
+(--monastery SIZE: jaxlm.studies.data.monastery_bake; `python -m benchmarks.data` makes them)
+or a synthetic bake:
+
+  flock /tmp/jaxlm-heavy.lock python -m benchmarks.optimize --monastery 1024 --steps
+  flock /tmp/jaxlm-heavy.lock python -m benchmarks.optimize --monastery 3500
+  flock /tmp/jaxlm-heavy.lock python -m benchmarks.optimize --synthetic 12000000 --layouts optimized
 
 Goals (issue 4): optimized mean RMSLE over the eight lighting maps <= identity's at <= 62 % of
 its BC bytes; the full optimize on 12 M texels <= 5 min on 2 cores and <= 8 GB peak.
@@ -27,6 +31,10 @@ import time
 from pathlib import Path
 
 import numpy as np
+
+from jaxlm.contracts.baked import Baked
+from jaxlm.studies.bc_blocks import lighting_rmsle
+from jaxlm.studies.data import monastery_bake
 
 LAYOUTS = ("identity", "sorted", "optimized")
 
@@ -89,30 +97,15 @@ def print_layouts(name: str, rows: list[dict]) -> None:
               f"({opt['wall']:.0f} s, {opt['peak_gb']:.2f} GB)")
 
 
-def lighting_rmsle(merged: np.ndarray, texels: np.ndarray, group: np.ndarray, order: np.ndarray) -> float:
-    """Mean RMSLE over the 8 lighting maps after BC6H encode/decode of a block order."""
-    from jaxlm import bc
-    from jaxlm.optimize import LIGHTING, TEXTURES, block_layout, texture_errors
-    source, pixel, _ = block_layout(order, len(merged))
-    xy = pixel[group]
-    errs = []
-    for name in LIGHTING:
-        k = TEXTURES.index(name)
-        decoded = bc.decode_texture(bc.encode_texture(merged[:, 3 * k:3 * k + 3][source]))
-        errs.append(texture_errors(decoded[xy[:, 1], xy[:, 0]], texels[:, 3 * k:3 * k + 3], False)["rmsle"])
-    return float(np.mean(errs))
-
-
 def step_table(baked_path: Path, seed: int) -> None:
     """The block stage step by step: surrogate, real BC error and time after each step."""
     import jaxlm.merge
     from jaxlm.blocks import partition, surrogate
     from jaxlm.blocks.layout import zorder
     from jaxlm.blocks.refine import passes_for, refine_pass
-    from jaxlm.io import load_baked
 
-    baked = load_baked(baked_path)
-    texels = baked["texels"]
+    baked = Baked.load(baked_path)
+    texels = baked.texels
     result = jaxlm.merge.merge(texels, seed=seed, progress=False)
     group, merged = np.asarray(result.group), np.asarray(result.merged)
     m = len(merged)
@@ -129,7 +122,7 @@ def step_table(baked_path: Path, seed: int) -> None:
 
     row("sorted (group order)", 0.0, partition.pad_order(np.arange(m)))
     t = time.perf_counter()
-    spatial = partition.pad_order(zorder(baked["texel_xy"][first]))
+    spatial = partition.pad_order(zorder(baked.texel_xy[first]))
     row("start: z-order of baked pixel", time.perf_counter() - t, spatial)
     t = time.perf_counter()
     tree = partition.pad_order(partition.median_split_order(partition.principal_components(features), progress=False))
@@ -146,19 +139,20 @@ def step_table(baked_path: Path, seed: int) -> None:
 
 def synthetic_baked(n: int, path: Path, seed: int) -> Path:
     """Write a synthetic baked.npz (jaxlm.merge.synthetic texels on a square raster) to path."""
-    from jaxlm.io import save_npz
     from jaxlm.merge.synthetic import lightmap_texels
+
     side = int(np.ceil(np.sqrt(n)))
     idx = np.arange(n)
-    save_npz(path, {"texels": lightmap_texels(n, seed=seed),
-                    "texel_xy": np.stack([idx % side, idx // side], 1).astype(np.int32),
-                    "atlas_size": np.array([side, side], np.int32)})
+    Baked(texels=lightmap_texels(n, seed=seed), texel_xy=np.stack([idx % side, idx // side], 1).astype(np.int32),
+          atlas_size=np.array([side, side], np.int32), source="synthetic").save(path)
     return path
 
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("baked", nargs="*", type=Path, help="baked.npz files (e.g. /work/bench_data/monastery_1024.npz)")
+    p.add_argument("baked", nargs="*", type=Path, help="baked.npz files")
+    p.add_argument("--monastery", type=int, nargs="+", default=[], metavar="SIZE",
+                   help="also the monastery bakes of these sizes in the benchmark data")
     p.add_argument("--synthetic", type=int, default=0, metavar="N",
                    help="also a synthetic bake of N texels (jaxlm.merge.synthetic), e.g. 12000000 for the time goal")
     p.add_argument("--layouts", nargs="+", choices=LAYOUTS, default=list(LAYOUTS), help="layouts to run")
@@ -168,7 +162,7 @@ def main() -> None:
     args = p.parse_args()
     print(f"# jaxlm optimize benchmark ({os.cpu_count()} CPUs, {time.strftime('%Y-%m-%d %H:%M')})")
     with tempfile.TemporaryDirectory(prefix="jaxlm-bench-data-") as tmp:
-        paths = list(args.baked)
+        paths = list(args.baked) + [monastery_bake(size) for size in args.monastery]
         if args.synthetic:
             paths.append(synthetic_baked(args.synthetic, Path(tmp) / f"synthetic_{args.synthetic}.npz", args.seed))
         for path in paths:

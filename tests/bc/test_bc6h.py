@@ -7,7 +7,7 @@ import pytest
 from jaxlm.bc import bc6h, layout
 from jaxlm.bc.synthetic import lighting_image
 from jaxlm.bc import image_to_blocks, rmsle
-from jaxlm.errors import JaxlmError
+from jaxlm.contracts.errors import JaxlmError
 
 RESERVED = (0b10011, 0b10111, 0b11011, 0b11111)
 
@@ -207,17 +207,18 @@ def test_bad_shapes():
         bc6h.decode(np.zeros(17, np.uint8))
 
 
-BAKE = "/work/bench_data/monastery_1024.npz"
+BAKE_SIZE = 1024   # the monastery bake of the benchmark data (jaxlm.studies.data)
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("signed", [False, True])
 def test_real_bake_blocks_decode_identically(signed):
     """Blocks of a real bake's maps (texels scattered by texel_xy), encoded and decoded."""
-    import os
-    if not os.path.exists(BAKE):
-        pytest.skip(f"{BAKE} not present")
-    with np.load(BAKE) as z:
+    from jaxlm.studies.data import missing_bake, monastery_bake
+
+    if not monastery_bake(BAKE_SIZE).is_file():
+        pytest.skip(missing_bake(BAKE_SIZE))
+    with np.load(monastery_bake(BAKE_SIZE)) as z:
         texels, xy, (w, h) = z["texels"], z["texel_xy"], z["atlas_size"]
     first = 0 if signed else 6                     # hq.dir (signed) or hq.b0
     image = np.zeros((h, w, 3), np.float32)

@@ -44,7 +44,8 @@ from jaxlm.contracts.baked import Baked
 from jaxlm.contracts.channels import LIGHTING, N_CHANNELS, TEXTURES, is_direction, texture_columns
 from jaxlm.contracts.errors import JaxlmError
 from jaxlm.contracts.merged import Merged
-from jaxlm.contracts.optimized import Optimized
+from jaxlm.contracts.files import check_output
+from jaxlm.contracts.optimized import KIND, Optimized
 from jaxlm.contracts.stages import Stages
 from jaxlm.merge import criterion
 
@@ -191,10 +192,13 @@ def optimize(baked: Baked, *, eps: float = criterion.DEFAULT_EPS, abs_tol: float
     return Optimized(merged, remap_xy, np.array([w, h], np.int32), encoded, report, source="jaxlm optimize")
 
 
-def optimize_file(baked_path: str | os.PathLike, out_dir: str | os.PathLike, **options) -> Optimized:
-    """`jaxlm optimize`: Baked.load, `optimize` (options are its), then save OUT/ atomically."""
+def optimize_file(baked_path: str | os.PathLike, out_dir: str | os.PathLike, *, force: bool = False,
+                  **options) -> Optimized:
+    """`jaxlm optimize`: check OUT (the output policy), Baked.load, `optimize` (options are
+    its), then save OUT/ atomically."""
+    check_output(out_dir, inputs=[baked_path], kind=KIND, force=force, what="-o")
     baked = Baked.load(baked_path)
     baked.source = str(os.path.abspath(baked_path))
     optimized = optimize(baked, **options)
-    optimized.save(out_dir)
+    optimized.save(out_dir, force=force)
     return optimized

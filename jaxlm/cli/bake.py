@@ -42,19 +42,27 @@ def register(subparsers) -> None:
                              "exact delta-light values are never touched")
     parser.add_argument("--threads", type=int, metavar="T",
                         help="tracing threads (default: all cores); results do not depend on it")
+    parser.add_argument("--force", action="store_true",
+                        help="let --exr replace a folder that is not an earlier --exr output (files "
+                             "jaxlm did not write there are kept)")
     parser.add_argument("--quiet", action="store_true", help="no plan, timings or progress bars")
     parser.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    from jaxlm.bake.bake import bake
-    from jaxlm.bake.io import write_baked
+    from pathlib import Path
 
-    baked = bake(args.scene, progress=not args.quiet, threads=args.threads, log=None if args.quiet else print,
+    from jaxlm.bake.bake import bake
+    from jaxlm.bake.io import check_bake_outputs, write_baked
+    from jaxlm.cli import echo
+
+    check_bake_outputs(args.output, args.exr, inputs=[args.scene] if Path(args.scene).exists() else [],
+                       force=args.force)
+    baked = bake(args.scene, progress=not args.quiet, threads=args.threads, log=None if args.quiet else echo,
                  resolution=args.resolution, texels_per_unit=args.texels_per_unit, samples=args.samples,
                  bounces=args.bounces, seed=args.seed, denoise=args.denoise, noise_target=args.noise_target)
-    write_baked(args.output, baked, exr_dir=args.exr)
+    write_baked(args.output, baked, exr_dir=args.exr, force=args.force)
     if not args.quiet:
-        print(f"wrote {args.output}: {len(baked):,} texels, atlas {baked.atlas_size[0]}x{baked.atlas_size[1]}"
+        echo(f"wrote {args.output}: {len(baked):,} texels, atlas {baked.atlas_size[0]}x{baked.atlas_size[1]}"
               + (f"; EXR maps in {args.exr}" if args.exr else ""))
     return 0

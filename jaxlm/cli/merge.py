@@ -46,15 +46,19 @@ def add_rule_options(p) -> None:
 
 
 def run(args) -> int:
+    from jaxlm.cli import echo
+    from jaxlm.contracts.files import check_output
+
+    check_output(args.output, inputs=[args.baked], what="-o")
     result = merge_file(args.baked, args.output, method=args.method, eps=args.eps, abs_tol=args.abs_tol,
                         seed=args.seed, max_cluster_size=args.max_cluster_size, coordinator=args.coordinator,
                         num_processes=args.num_processes, process_id=args.process_id, progress=True)
     if not is_writer():
         return 0
     stats = result.stats
-    print(f"N = {stats['N']}, M = {stats['M']}, reduction = {100 * stats['reduction']:.2f} % "
-          f"({args.method}, eps = {stats['eps']}, abs_tol = {stats['abs_tol']})")
+    echo(f"N = {stats['N']}, M = {stats['M']}, reduction = {100 * stats['reduction']:.2f} % "
+         f"({args.method}, eps = {stats['eps']}, abs_tol = {stats['abs_tol']})")
     for stage, seconds in stats["timings"].items():
-        print(f"  {stage:>10}: {seconds:8.2f} s")
-    print(f"wrote {args.output}")
+        echo(f"  {stage:>10}: {seconds:8.2f} s")
+    echo(f"wrote {args.output}")
     return 0

@@ -15,7 +15,12 @@ def register(subparsers) -> None:
                     "OUT/{hq,lq}_{dir,dom,b0,b1,b2}.dds, OUT/optimized.npz and OUT/report.json "
                     "(all or nothing).")
     p.add_argument("baked", help="baked.npz from `jaxlm bake`")
-    p.add_argument("-o", "--out", required=True, help="output folder (replaced atomically)")
+    p.add_argument("-o", "--out", required=True,
+                   help="output folder, replaced atomically; it may be new, empty or an earlier "
+                        "optimize output (files jaxlm did not write there are kept)")
+    p.add_argument("--force", action="store_true",
+                   help="write OUT into a folder that is not an earlier optimize output (its other "
+                        "files are kept)")
     add_rule_options(p)
     p.add_argument("--method", choices=METHODS, default="fast", help=f"merge method: {METHOD_HELP}")
     p.add_argument("--layout", choices=LAYOUTS, default="optimized",
@@ -27,5 +32,5 @@ def register(subparsers) -> None:
 
 def run(args) -> int:
     optimize_file(args.baked, args.out, eps=args.eps, abs_tol=args.abs_tol, method=args.method,
-                  layout=args.layout, seed=args.seed, progress=not args.quiet)
+                  layout=args.layout, seed=args.seed, progress=not args.quiet, force=args.force)
     return 0

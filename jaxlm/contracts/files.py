@@ -38,6 +38,11 @@ def request_interrupt() -> None:
     _interrupted.set()
 
 
+def clear_interrupt() -> None:
+    """Forget an earlier interrupt request (a new run starts)."""
+    _interrupted.clear()
+
+
 def _check_not_interrupted() -> None:
     if _interrupted.is_set():
         raise KeyboardInterrupt

@@ -110,15 +110,15 @@ def test_interrupted_bake_leaves_no_output(tmp_path, monkeypatch, capsys):
     assert "no output written" in capsys.readouterr().err
 
 
-def test_failing_write_leaves_no_output(tmp_path, monkeypatch):
+def test_failing_write_leaves_no_output(tmp_path, monkeypatch, capsys):
     import jaxlm.bake.io
 
     def broken(*args, **kwargs):
-        raise OSError("disk full")
+        raise OSError(28, "No space left on device")
 
     monkeypatch.setattr(jaxlm.bake.io, "write_exr_maps", broken)
-    with pytest.raises(OSError):
-        main(["bake", "cornell", "-o", str(tmp_path / "baked.npz"), "--exr", str(tmp_path / "exr"), *FAST])
+    assert main(["bake", "cornell", "-o", str(tmp_path / "baked.npz"), "--exr", str(tmp_path / "exr"), *FAST]) == 2
+    assert capsys.readouterr().err.strip().splitlines() == ["jaxlm bake: error: No space left on device"]
     assert list(tmp_path.iterdir()) == []
 
 

@@ -15,37 +15,19 @@ import json
 import os
 import shutil
 import tempfile
-import threading
 from pathlib import Path
 from typing import Iterator, Mapping
 
 import numpy as np
 
 from jaxlm.contracts.errors import JaxlmError
+from jaxlm.contracts.interrupts import check_not_interrupted
 
 _UMASK = os.umask(0)
 os.umask(_UMASK)
 OUTPUT_MARK = ".jaxlm-output"   # a folder jaxlm wrote holds this file: {"kind": ...}
 _NAME_MAX = 255 - 40            # room for the temporary name's prefix and suffix
 _RENAME_EXCHANGE = 2
-_interrupted = threading.Event()
-
-
-def request_interrupt() -> None:
-    """Note that the user asked to stop (a signal handler calls this): no output is committed
-    after it, even when the KeyboardInterrupt it raised was swallowed somewhere (a garbage-
-    collection callback, say)."""
-    _interrupted.set()
-
-
-def clear_interrupt() -> None:
-    """Forget an earlier interrupt request (a new run starts)."""
-    _interrupted.clear()
-
-
-def _check_not_interrupted() -> None:
-    if _interrupted.is_set():
-        raise KeyboardInterrupt
 
 
 def _temp_name(path: Path) -> str:
@@ -191,7 +173,7 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     tmp.chmod(0o666 & ~_UMASK)  # mkstemp makes 0600; outputs get the usual permissions
     try:
         yield tmp
-        _check_not_interrupted()
+        check_not_interrupted()
         os.replace(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)
@@ -215,7 +197,7 @@ def atomic_dir(path: str | os.PathLike, kind: str) -> Iterator[Path]:
         (tmp / OUTPUT_MARK).write_text(json.dumps({"kind": kind, "files": files}) + "\n")
         if path.is_dir():
             _keep_foreign(path, tmp)
-        _check_not_interrupted()
+        check_not_interrupted()
         if not path.exists():
             os.rename(tmp, path)
         elif not _exchange(tmp, path):   # no atomic swap here: two renames

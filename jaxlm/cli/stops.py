@@ -1,0 +1,76 @@
+"""SIGINT, SIGTERM and SIGHUP end a `jaxlm` run with 128 + the signal and no output.
+
+`install()` runs as the CLI is imported, before numpy or JAX load, so no moment of a run
+sees Python's default Ctrl-C (a traceback) or JAX's. A signal that lands where Python would
+swallow the KeyboardInterrupt and print "Exception ignored" (a garbage-collection callback,
+a __del__) is delivered again 50 ms later; and the stop request it records keeps any output
+from being committed in the meantime.
+"""
+
+from __future__ import annotations
+
+import gc
+import os
+import signal
+import threading
+
+from jaxlm.contracts.interrupts import clear_interrupt, request_interrupt
+
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+received: list[int] = []   # the stop signals of this run, in order
+REDELIVER_S = 0.05
+_armed = False             # False while jaxlm loads: a signal is recorded, main ends the run
+
+
+def _cannot_raise_here(frame) -> bool:
+    """Whether a signal arrived inside a garbage-collection callback or a __del__."""
+    callbacks = {getattr(cb, "__code__", None) for cb in gc.callbacks}
+    while frame is not None:
+        if frame.f_code.co_name == "__del__" or frame.f_code in callbacks:
+            return True
+        frame = frame.f_back
+    return False
+
+
+def _on_stop_signal(signum, frame) -> None:
+    """Stop the run: no output is committed from now on, and KeyboardInterrupt unwinds it."""
+    request_interrupt()
+    if signum not in received:
+        received.append(signum)
+    if not _armed:
+        return
+    if _cannot_raise_here(frame):
+        threading.Timer(REDELIVER_S, os.kill, (os.getpid(), signum)).start()
+        return
+    raise KeyboardInterrupt
+
+
+def install() -> None:
+    """Handle the stop signals (from the main thread only); until `begin`, a signal is only
+    recorded, so one that comes while the CLI's modules load raises nowhere."""
+    if threading.current_thread() is threading.main_thread():
+        for sig in STOP_SIGNALS:
+            signal.signal(sig, _on_stop_signal)
+
+
+def begin() -> bool:
+    """Arm the handlers for a run of main; True when a stop signal came while jaxlm loaded
+    (the run must end at once). A later run in the same process starts with none pending."""
+    global _armed
+    if _armed:
+        received.clear()
+        clear_interrupt()
+    _armed = True
+    install()
+    return bool(received)
+
+
+def finish() -> None:
+    """The run is over: a signal still on its way (a redelivery) is only recorded."""
+    global _armed
+    _armed = False
+
+
+def exit_code() -> int:
+    """128 + the first stop signal of the run (Ctrl-C: 130)."""
+    return 128 + (received[0] if received else signal.SIGINT)

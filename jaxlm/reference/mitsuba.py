@@ -359,6 +359,12 @@ def _hemisphere_estimates(ref: RefScene, effect: str, p, n, basis, u, sampler) -
     return (_lobes(basis, n, d) / pdf[..., None])[..., None] * L[:, :, None, :]
 
 
+def sample_points(baked: Baked, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The positions and unit normals, float64 (len(idx), 3) each, of the bake's samples idx."""
+    n = np.asarray(baked.normal, np.float64)[idx]
+    return np.asarray(baked.position, np.float64)[idx], n / np.linalg.norm(n, axis=1, keepdims=True)
+
+
 def reference_effects(baked: Baked, config: str, idx, spp: int = 1024, seed: int = 0, *,
                       effects=EFFECTS, twosided: bool = True) -> dict:
     """Per-effect reference b_k at the samples `idx` of `baked` for light config `config`.
@@ -369,9 +375,7 @@ def reference_effects(baked: Baked, config: str, idx, spp: int = 1024, seed: int
     """
     ref = build_scene(baked, config, twosided=twosided)
     idx = np.asarray(idx)
-    p = np.asarray(baked.position, np.float64)[idx]
-    n = np.asarray(baked.normal, np.float64)[idx]
-    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    p, n = sample_points(baked, idx)
     basis = np.asarray(baked.basis, np.float64)[idx]
     rng = np.random.default_rng(seed)
     spp = max(2, int(spp) + int(spp) % 2)    # two equal halves for the hemisphere mixture
@@ -431,9 +435,7 @@ def reference_dominant(baked: Baked, config: str, idx) -> tuple[np.ndarray, np.n
     """
     ref = build_scene(baked, config)
     idx = np.asarray(idx)
-    p = np.asarray(baked.position, np.float64)[idx]
-    n = np.asarray(baked.normal, np.float64)[idx]
-    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    p, n = sample_points(baked, idx)
     dom, direction = np.zeros((len(idx), 3)), np.zeros((len(idx), 3))
     best = np.zeros(len(idx))
     for emitter in ref.delta:

@@ -30,6 +30,7 @@ from jaxlm.contracts.errors import JaxlmError
 from jaxlm.contracts.stages import Stages
 
 __all__ = ["BakeResult", "bake", "bake_scene"]
+MIN_COVERAGE = 0.01   # a bake whose samples cover less of the atlas is useless: say so
 
 
 @dataclass
@@ -121,6 +122,9 @@ def bake_scene(scene: Scene, *, progress: bool = True, threads: int | None = Non
     n = len(samples.face)
     say(f"raster: {n:,} samples ({n / (w * h):.1%} of the atlas), "
         f"{samples.extra['antileak_moved']:,} moved out of geometry")
+    if n < MIN_COVERAGE * w * h:
+        raise JaxlmError(f"the unwrap covers only {n:,} texels ({n / (w * h):.2%}) of the {w}x{h} atlas: "
+                         f"too few to light the scene; try another resolution or texels_per_unit")
     say(f"plan:\n{make_plan(scene)}")
     if settings.noise_target is None:
         lighting = stage("lighting", compute_lighting, scene, samples, progress=progress, tracer=tracer)
@@ -149,8 +153,6 @@ def bake(scene: Scene | str, *, progress: bool = False, threads: int | None = No
     resolution, texels_per_unit, samples, bounces, seed, denoise, noise_target. See
     `bake_scene` for threads, log and on_stage. Raises JaxlmError on a bad scene or option.
     """
-    if threads is not None and threads < 1:
-        raise JaxlmError(f"threads must be at least 1, got {threads}")
     if not isinstance(scene, Scene):
         scene = load_scene(scene)
     scene = with_settings(scene, **settings)

@@ -63,6 +63,7 @@ LIGHT_KEYS = {
     "sky": {"type", "radiance", "configs"},
 }
 MESH_KEYS = {"path", "shape", "transform", "albedo"}
+MIN_RESOLUTION = 8   # two BC blocks a side: below it no chart gets a useful texel
 BAKE_KEYS = {"resolution", "texels_per_unit", "bounces", "samples", "seed", "denoise",
              "noise_target"}
 TOP_KEYS = {"meshes", "lights", "bake"}
@@ -93,6 +94,8 @@ def load_scene(path_or_name: str | Path) -> Scene:
         d = json.loads(path.read_text())
     except json.JSONDecodeError as e:
         raise JaxlmError(f"{path}: malformed JSON at line {e.lineno}, column {e.colno}: {e.msg}") from None
+    except RecursionError:
+        raise JaxlmError(f"{path}: JSON nested too deeply to be a scene") from None
     except (OSError, UnicodeDecodeError) as e:
         raise JaxlmError(f"{path}: cannot read ({e})") from None
     try:
@@ -174,7 +177,8 @@ def _number(d: dict, key: str, where: str, kind: type, *, minimum: float, defaul
     if isinstance(v, bool) or not ok or (kind is float and not math.isfinite(v)):
         raise JaxlmError(f"{where}.{key}: expected {'a number' if kind is float else 'an integer'}, got {v!r}")
     if v < minimum or (kind is float and v <= 0):
-        raise JaxlmError(f"{where}.{key}: must be {'positive' if minimum > 0 or kind is float else '>= 0'}, got {v!r}")
+        need = f"at least {minimum}" if minimum > 1 else "positive" if minimum > 0 or kind is float else ">= 0"
+        raise JaxlmError(f"{where}.{key}: must be {need}, got {v!r}")
     return kind(v)
 
 
@@ -228,7 +232,8 @@ def _parse_settings(d: Any, where: str = "bake") -> BakeSettings:
         raise JaxlmError(f"{where}: give either 'resolution' or 'texels_per_unit', not both")
     default = BakeSettings()
     tpu = _number(d, "texels_per_unit", where, float, minimum=0, default=None)
-    resolution = _number(d, "resolution", where, int, minimum=1, default=None if tpu else default.resolution)
+    resolution = _number(d, "resolution", where, int, minimum=MIN_RESOLUTION,
+                         default=None if tpu else default.resolution)
     if resolution is not None and resolution > 16384:
         raise JaxlmError(f"{where}.resolution: at most 16384, got {resolution}")
     denoise = d.get("denoise", default.denoise)
@@ -405,8 +410,10 @@ def scene_from_dict(d: Any, base_dir: Path | str) -> Scene:
             albedo = np.asarray(raw.get("albedo", [DEFAULT_LIGHT_ALBEDO] * 3), dtype=np.float64)
             parts.append(_rect_part(light, albedo, i))
     soup = _concatenate(parts)
-    if not np.isfinite(soup["vertices"]).all():
-        raise JaxlmError("meshes: vertices hold NaN or Inf")
+    with np.errstate(over="ignore"):  # baked.npz stores float32: the scene must fit it
+        if not np.isfinite(soup["vertices"].astype(np.float32)).all():
+            raise JaxlmError("meshes: vertices hold NaN or Inf, or lie beyond float32's range after "
+                             "their transforms")
     has_uv = bool(np.isfinite(soup["tex_uv"]).all(axis=1).any())
     canonical = {"meshes": meshes, "lights": lights_raw, "bake": _settings_dict(settings)}
     return Scene(vertices=soup["vertices"], faces=soup["faces"], albedo=soup["albedo"],

@@ -27,6 +27,7 @@ from tqdm import tqdm
 
 from jaxlm.bake.embree import EmbreeScene
 from jaxlm.contracts.arrays import unit_or_zero
+from jaxlm.contracts.errors import JaxlmError
 
 # Origin offset = EPS_EXTENT * scene extent + EPS_POSITION * max|p|: about 1 mm in a 100 m level,
 # and 64 float32 ulps of the position, far above embree's own hit-point error.
@@ -61,7 +62,9 @@ class Tracer:
     def __init__(self, vertices: np.ndarray, faces: np.ndarray, *, threads: int | None = None):
         vertices = np.asarray(vertices, dtype=np.float64)
         faces = np.asarray(faces, dtype=np.int64)
-        self.threads = max(1, int(threads or os.cpu_count() or 1))
+        if threads is not None and threads < 1:
+            raise JaxlmError(f"threads must be at least 1, got {threads}")
+        self.threads = int(threads or os.cpu_count() or 1)
         self.n_faces = len(faces)
         if len(vertices):
             self.bbox = np.stack([vertices.min(axis=0), vertices.max(axis=0)])

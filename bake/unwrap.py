@@ -28,6 +28,11 @@ from jaxlm.contracts.errors import JaxlmError
 TARGET_USE = 0.88    # used fraction of the atlas the density search aims at first
 USE_TOL = 0.05       # a fitting pack this close to the target is accepted
 MAX_TRIES = 6
+MAX_SIDE = 16384         # the largest atlas (as bake.resolution)
+ASSUMED_USE = 0.5        # used fraction of an atlas xatlas packs at a given density (estimate)
+BYTES_PER_TEXEL = 320    # peak bake memory per texel (13.3 M texels peaked at 4.1 GB)
+BISECT_TRIES = 12    # further packs where the model's steps stop short of the target
+POOR_DENSITY = 0.5   # of the 35%-fill density: below it the unaligned layout is tried as well
 
 
 @dataclass(frozen=True)
@@ -92,38 +97,84 @@ def _used(atlas) -> float:
 def _fit_resolution(vertices, faces, resolution: int, area: float):
     """Pack into one R x R atlas at a density close to the largest that fits.
 
+    Block-aligned charts are preferred. Where they pack at less than POOR_DENSITY of the
+    density that would fill 35% of the atlas (each chart then costs whole padded blocks, as
+    in small atlases of few charts), the unaligned layout is searched too and the denser of
+    the two wins: more texels per unit is more samples. Returns (atlas, texels_per_unit,
+    layout).
+    """
+    guess = math.sqrt(0.35 * resolution ** 2 / area)
+    found = []
+    for layout in LAYOUTS:
+        fit = _search_density(vertices, faces, resolution, layout, guess)
+        if fit is not None:
+            found.append((*fit, layout))
+            if fit[1] >= POOR_DENSITY * guess:
+                break
+    if not found:
+        raise JaxlmError(f"the scene has too many charts for a {resolution}x{resolution} atlas "
+                         f"(each chart needs at least one texel); use a larger resolution")
+    return max(found, key=lambda f: f[1])
+
+
+def _search_density(vertices, faces, resolution: int, layout: "Layout", guess: float):
+    """(atlas, texels_per_unit) of the densest one-atlas pack found with `layout`, or None
+    when the layout cannot fit the charts at all.
+
     The used fraction of the atlas grows like c + k t^2 with the density t: c is the charts'
     minimum footprint (one texel or block each, plus padding), measured by a pack at a
     vanishing density (which also tells whether the layout can fit at all); k comes from the
-    last pack. Each try aims at a used fraction `target`, lowered after an overflow.
-    Returns (atlas, texels_per_unit, layout).
+    last pack. Each try aims at a used fraction `target`, lowered after an overflow. Where
+    those steps stop short of the target (small atlases, few charts), the search bisects in
+    log density between the best fit and the lowest overflow.
     """
-    guess = math.sqrt(0.35 * resolution ** 2 / area)
-    for layout in LAYOUTS:
-        floor_t = guess * 1e-4
-        floor = _pack(vertices, faces, floor_t, resolution, layout)
-        if floor.atlas_count != 1:
-            continue
-        c = _used(floor)
-        best = (floor_t, floor)
-        t, target = guess, TARGET_USE
-        for _ in range(MAX_TRIES):
-            atlas = _pack(vertices, faces, t, resolution, layout)
-            used = _used(atlas)
-            if atlas.atlas_count == 1:
-                if t > best[0]:
-                    best = (t, atlas)
-                if used >= target - USE_TOL:
-                    break
-            else:
-                target -= 0.04
-            k = max(used - c, 1e-12) / t ** 2
-            t = math.sqrt(max(target - c, 1e-12) / k)
-            if atlas.atlas_count == 1 and t <= best[0]:
+    floor_t = guess * 1e-4
+    floor = _pack(vertices, faces, floor_t, resolution, layout)
+    if floor.atlas_count != 1:
+        return None
+    c = _used(floor)
+    best = (floor_t, floor)
+    over = math.inf                          # the lowest density that overflowed
+    t, target = guess, TARGET_USE
+    for _ in range(MAX_TRIES):
+        atlas = _pack(vertices, faces, t, resolution, layout)
+        used = _used(atlas)
+        if atlas.atlas_count == 1:
+            if t > best[0]:
+                best = (t, atlas)
+            if used >= target - USE_TOL:
                 break
-        return best[1], best[0], layout
-    raise JaxlmError(f"the scene has too many charts for a {resolution}x{resolution} atlas "
-                     f"(each chart needs at least one texel); use a larger resolution")
+        else:
+            over = min(over, t)
+            target -= 0.04
+        k = max(used - c, 1e-12) / t ** 2
+        t = math.sqrt(max(target - c, 1e-12) / k)
+        if atlas.atlas_count == 1 and t <= best[0]:
+            break
+        if t >= over:                        # the model overshoots a density that overflowed
+            t = math.sqrt(best[0] * over)
+    for _ in range(BISECT_TRIES):
+        if _used(best[1]) >= target - USE_TOL or over <= best[0] * 1.02:
+            break
+        t = math.sqrt(best[0] * over) if over < math.inf else 2 * best[0]
+        atlas = _pack(vertices, faces, t, resolution, layout)
+        if atlas.atlas_count == 1:
+            best = (t, atlas)
+        else:
+            over = t
+    return best[1], best[0]
+
+
+def _check_density(area: float, texels_per_unit: float) -> None:
+    """JaxlmError, before xatlas runs, when a density would need an atlas side beyond
+    MAX_SIDE (xatlas would try: memory grows for minutes). area: the surfaces' total area and
+    texels_per_unit the density, both in the same (unit-extent) frame."""
+    texels = area * texels_per_unit ** 2
+    side = math.sqrt(texels / ASSUMED_USE)
+    if side > MAX_SIDE:
+        raise JaxlmError(f"texels_per_unit: this density gives about {texels:.3g} texels, an atlas of about "
+                         f"{side:,.0f}x{side:,.0f} (about {texels * BYTES_PER_TEXEL / 2**30:,.0f} GiB to bake); "
+                         f"the largest atlas is {MAX_SIDE}x{MAX_SIDE}: lower the density")
 
 
 def _charts(faces: np.ndarray, n_vertices: int) -> np.ndarray:
@@ -162,6 +213,7 @@ def unwrap(vertices: np.ndarray, faces: np.ndarray, *, resolution: int | None = 
         atlas, tpu, layout = _fit_resolution(vertices, faces, resolution, area)
         size = (resolution, resolution)
     else:
+        _check_density(area, texels_per_unit)
         layout = LAYOUTS[0]
         atlas, tpu = _pack(vertices, faces, texels_per_unit, 0, layout), texels_per_unit
         size = (-(-atlas.width // 4) * 4, -(-atlas.height // 4) * 4)

@@ -18,6 +18,7 @@ import numpy as np
 
 from jaxlm.contracts.baked import Baked
 from jaxlm.contracts.channels import LIGHTING, texture_columns
+from jaxlm.contracts.errors import JaxlmError
 from jaxlm.contracts.files import atomic_path
 from jaxlm.contracts.optimized import Optimized
 from jaxlm.render import Camera, changed_mask, png_bytes, render_all, shade
@@ -183,6 +184,8 @@ def build_report(optimized: Optimized, baked: Baked | None = None, *,
     """The HTML page (str) of a `jaxlm optimize` output, titled with where it was loaded
     from. Without `baked`, the renders and the error histogram (which need the original
     texels and mesh) are left out and the page says so."""
+    if not diff_tol >= 0:
+        raise JaxlmError(f"diff tolerance {diff_tol} must be >= 0")
     sections = [f"<h2>Numbers (report.json)</h2>{json_tables(optimized.report)}",
                 "<h2>Histograms</h2>",
                 _figure(group_size_histogram(optimized.group), "Group sizes of the merge: "

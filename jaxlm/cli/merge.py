@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from jaxlm.merge import DEFAULT_ABS_TOL, DEFAULT_EPS, DEFAULT_MAX_CLUSTER_SIZE, METHODS, merge_file
-from jaxlm.merge.devices import is_writer
+from jaxlm.merge.devices import DEFAULT_TIMEOUT_S, is_writer
 
 METHOD_HELP = ("fast: jitted kmeans++ + bucketed rounds (default); exact: the study's reference algorithm "
                "(up to ~1 M texels); kmeans-exact: the study's fast method; grid: fast with buckets valid "
@@ -32,6 +32,8 @@ def register(subparsers) -> None:
                    help="address of process 0's coordination service (a free port on process 0's host)")
     g.add_argument("--num-processes", type=int, default=1, help="how many processes take part (default 1)")
     g.add_argument("--process-id", type=int, default=0, help="this process's index, 0 .. num-processes-1 (default 0)")
+    g.add_argument("--coordinator-timeout", type=int, default=DEFAULT_TIMEOUT_S, metavar="S",
+                   help=f"seconds to wait for the coordinator and the other processes (default {DEFAULT_TIMEOUT_S})")
     p.set_defaults(func=run)
 
 
@@ -52,7 +54,8 @@ def run(args) -> int:
     check_output(args.output, inputs=[args.baked], what="-o")
     result = merge_file(args.baked, args.output, method=args.method, eps=args.eps, abs_tol=args.abs_tol,
                         seed=args.seed, max_cluster_size=args.max_cluster_size, coordinator=args.coordinator,
-                        num_processes=args.num_processes, process_id=args.process_id, progress=True)
+                        num_processes=args.num_processes, process_id=args.process_id,
+                        coordinator_timeout_s=args.coordinator_timeout, progress=True)
     if not is_writer():
         return 0
     stats = result.stats

@@ -55,8 +55,11 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from jaxlm.cli import echo
+    from jaxlm.contracts.files import check_output
     from jaxlm.render import parse_camera, render, write_png
 
+    check_output(args.output, inputs=[args.baked] + ([args.optimized] if args.optimized else []), what="-o")
     camera = parse_camera(args.camera) if args.camera else None
     size = parse_size(args.size)
     if args.diff and not args.optimized:
@@ -67,5 +70,5 @@ def run(args: argparse.Namespace) -> int:
                    config=args.config, diff_mode=args.diff_mode, diff_tol=args.diff_tol,
                    threads=args.threads)
     write_png(args.output, image)
-    print(f"wrote {args.output} ({size[0]}x{size[1]})")
+    echo(f"wrote {args.output} ({size[0]}x{size[1]})")
     return 0

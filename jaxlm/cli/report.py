@@ -30,12 +30,15 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from jaxlm.cli import echo
     from jaxlm.cli.render import parse_size
+    from jaxlm.contracts.files import check_output
     from jaxlm.render import parse_camera
     from jaxlm.report import write_report
 
+    check_output(args.output, inputs=[args.out] + ([args.baked] if args.baked else []), what="-o")
     camera = parse_camera(args.camera) if args.camera else None
     baked = write_report(args.out, args.output, args.baked, camera=camera, size=parse_size(args.size),
                          config=args.config, diff_tol=args.diff_tol)
-    print(f"wrote {args.output}" + ("" if baked else " (no baked.npz: numbers and groups only)"))
+    echo(f"wrote {args.output}" + ("" if baked else " (no baked.npz: numbers and groups only)"))
     return 0

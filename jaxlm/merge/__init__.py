@@ -124,7 +124,7 @@ def merge(texels, *, method: str = "fast", eps: float = DEFAULT_EPS, abs_tol: fl
 def merge_file(baked: str, output: str, *, method: str = "fast", eps: float = DEFAULT_EPS,
                abs_tol: float = DEFAULT_ABS_TOL, seed: int = 0, max_cluster_size: int = DEFAULT_MAX_CLUSTER_SIZE,
                coordinator: str | None = None, num_processes: int = 1, process_id: int = 0,
-               progress: bool = True) -> Merged:
+               coordinator_timeout_s: int = devices.DEFAULT_TIMEOUT_S, progress: bool = True) -> Merged:
     """Merge the texels of a baked.npz and write merged.npz (group, merged, eps, abs_tol, stats_json).
 
     With a coordinator HOST:PORT this process joins a jax.distributed cluster of
@@ -133,7 +133,7 @@ def merge_file(baked: str, output: str, *, method: str = "fast", eps: float = DE
     (atomically). Returns the result (the same in every process).
     """
     eps, abs_tol = check_options(method, eps, abs_tol, seed, max_cluster_size)  # before reading a big file
-    devices.initialize(coordinator, num_processes, process_id)
+    devices.initialize(coordinator, num_processes, process_id, coordinator_timeout_s)
     result = merge(Baked.load(baked), method=method, eps=eps, abs_tol=abs_tol, seed=seed,
                    max_cluster_size=max_cluster_size, progress=progress and devices.is_writer())
     stats = result.stats

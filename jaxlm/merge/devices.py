@@ -13,18 +13,27 @@ On the CPU, collectives between processes go through gloo (jax's default for CPU
 
 from __future__ import annotations
 
+import socket
+import time
+
 import jax
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 
 from jaxlm.contracts.errors import JaxlmError
 
+DEFAULT_TIMEOUT_S = 60   # joining a jax.distributed cluster
 
-def initialize(coordinator: str | None, num_processes: int = 1, process_id: int = 0) -> None:
+
+def initialize(coordinator: str | None, num_processes: int = 1, process_id: int = 0,
+               timeout_s: int = DEFAULT_TIMEOUT_S) -> None:
     """Join a jax.distributed cluster of num_processes processes, coordinated at HOST:PORT.
 
     Does nothing for one process without a coordinator. Must run before any JAX
     computation in this process; raises JaxlmError for impossible options or a failed join.
+    A process other than 0 first waits up to timeout_s for the coordinator's port to
+    answer (JAX itself would abort the whole process on a timeout, with no clear message);
+    the timeout is also JAX's for the whole join.
     """
     num_processes, process_id = int(num_processes), int(process_id)
     if num_processes < 1:
@@ -38,11 +47,29 @@ def initialize(coordinator: str | None, num_processes: int = 1, process_id: int 
     host, _, port = coordinator.rpartition(":")
     if not host or not port.isdigit():
         raise JaxlmError(f"coordinator must be HOST:PORT, got '{coordinator}'")
+    if timeout_s < 1:
+        raise JaxlmError(f"coordinator timeout must be at least 1 s, got {timeout_s}")
+    if process_id != 0:
+        _wait_for_port(host, int(port), timeout_s)
     jax.config.update("jax_cpu_collectives_implementation", "gloo")
     try:
-        jax.distributed.initialize(coordinator, num_processes, process_id)
+        jax.distributed.initialize(coordinator, num_processes, process_id, initialization_timeout=int(timeout_s))
     except (RuntimeError, ValueError) as e:  # e.g. JAX already in use, coordinator unreachable
         raise JaxlmError(f"jax.distributed.initialize({coordinator}, {num_processes}, {process_id}) failed: {e}") from e
+
+
+def _wait_for_port(host: str, port: int, timeout_s: float) -> None:
+    """Return once HOST:PORT accepts a TCP connection; JaxlmError after timeout_s."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            with socket.create_connection((host, port), timeout=1.0):
+                return
+        except OSError as e:
+            if time.monotonic() >= deadline:
+                raise JaxlmError(f"coordinator {host}:{port} did not answer within {timeout_s:g} s ({e.strerror or e}); "
+                                 "start process 0 first, or check the address") from None
+            time.sleep(0.2)
 
 
 def is_writer() -> bool:

@@ -134,7 +134,8 @@ def test_help_documents_every_option(capsys):
 
 
 @pytest.mark.parametrize("args,message", [
-    (["--resolution", "0"], "bake.resolution: must be positive"),
+    (["--resolution", "0"], "bake.resolution: must be at least 8"),
+    (["--resolution", "7"], "bake.resolution: must be at least 8"),
     (["--samples", "0"], "bake.samples: must be positive"),
     (["--bounces", "-1"], "bake.bounces: must be >= 0"),
     (["--threads", "0"], "threads must be at least 1"),

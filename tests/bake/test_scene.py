@@ -140,7 +140,7 @@ BAD_SCENES = [
     ({"meshes": [{"path": "quad.obj"}], "lights": [{"type": "point", "position": [0, 0, 1], "intensity": [-1, 0, 0]}]},
      "lights[0].intensity: must not be negative"),
     ({"meshes": [{"path": "empty.obj"}]}, "has no faces"),
-    ({"meshes": [{"path": "quad.obj"}], "bake": {"resolution": 0}}, "bake.resolution: must be positive"),
+    ({"meshes": [{"path": "quad.obj"}], "bake": {"resolution": 0}}, "bake.resolution: must be at least 8"),
     ({"meshes": [{"path": "quad.obj"}], "bake": {"resolution": 64, "smaples": 3}}, "bake.smaples: unknown key"),
     ({"meshes": [{"path": "quad.obj", "colour": [1, 1, 1]}]}, "meshes[0].colour: unknown key"),
     ({"meshes": [{"path": "quad.obj"}], "lights": [dict(SUN, configs=["mq"])]}, "lights[0].configs"),

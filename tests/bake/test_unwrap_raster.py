@@ -178,3 +178,37 @@ def test_texels_per_unit_sets_density():
     w, h = u.atlas_size
     assert w % 4 == 0 and h % 4 == 0 and u.texels_per_unit == 8.0
     assert u.uv.max() <= 1
+
+
+@pytest.mark.parametrize("shape", ["box", "tetrahedron", "cornell"])
+def test_coverage_grows_with_resolution(tmp_path, shape):
+    """The density search finds a useful pack at every size (it once fell back to its minimum
+    density: a box at 32² got 6 samples, against 165 at 24²)."""
+    import trimesh
+
+    from jaxlm.bake.bake import bake_scene
+    from jaxlm.bake.scene import load_scene
+
+    if shape == "cornell":
+        scene = builtin_scene("cornell")
+    else:
+        mesh = trimesh.creation.box() if shape == "box" else trimesh.creation.cone(1.0, 1.0, sections=3)
+        mesh.export(tmp_path / "mesh.obj")
+        scene = load_scene(tmp_path / "mesh.obj")
+    counts = {r: len(bake_scene(with_settings(scene, resolution=r, samples=1, denoise=False),
+                                progress=False, log=None).texels) for r in (12, 16, 24, 32, 48, 64)}
+    sizes = sorted(counts)
+    assert all(counts[r] >= 0.05 * r * r for r in sizes), counts
+    # Block alignment makes small atlases step unevenly; never by more than a fifth down.
+    assert all(counts[b] >= 0.8 * counts[a] for a, b in zip(sizes, sizes[1:])), counts
+    assert counts[64] >= 4 * counts[16], counts
+
+
+def test_useless_coverage_is_an_error(monkeypatch):
+    from jaxlm.bake import bake as bake_module
+    from jaxlm.contracts.errors import JaxlmError
+
+    monkeypatch.setattr(bake_module, "MIN_COVERAGE", 0.99)
+    with pytest.raises(JaxlmError, match="covers only"):
+        bake_module.bake_scene(with_settings(builtin_scene("cornell"), resolution=32, samples=1),
+                               progress=False, log=None)

@@ -9,7 +9,7 @@ so the estimator only has to return means. With few rounds that variance is itse
 would stop too early; so the test uses a one-sided upper confidence bound on the variance
 (`CONFIDENCE`, chi-square with R-1 degrees of freedom), which relaxes as rounds accumulate.
 
-`compute_lighting_adaptive` drives the bake's own lighting stage (jaxlm.bake.lighting) this way:
+`compute_lighting_adaptive` drives the bake's own lighting stage (jaxlm.baker.lighting) this way:
 each round is a compute_lighting call on the active texels with its own seed, so rounds are
 independent randomised-QMC replicates (the R2 lattice with a fresh random shift) and need no
 change to the sampler. Costs: the exact delta part is re-traced each round (1 ray per texel
@@ -26,8 +26,8 @@ import numpy as np
 from scipy.stats import chi2
 from tqdm import tqdm
 
-from jaxlm.bake.plan import make_plan
-from jaxlm.bake.types import Samples, Scene
+from jaxlm.baker.plan import make_plan
+from jaxlm.baker.types import Samples, Scene
 from jaxlm.contracts.arrays import unit_or_zero
 from jaxlm.contracts.channels import CONFIGS, map_columns
 from jaxlm.contracts.errors import JaxlmError
@@ -124,7 +124,7 @@ def _round_seed(seed: int, round_: int) -> int:
 def compute_lighting_adaptive(scene: Scene, samples: Samples, *, noise_target: float,
                               tracer=None, progress: bool = True,
                               log: Callable[[str], None] | None = print):
-    """jaxlm.bake.lighting.compute_lighting with adaptive effort for the sampled part.
+    """jaxlm.baker.lighting.compute_lighting with adaptive effort for the sampled part.
 
     Round r lights the still-active texels with `round_spp` samples and seed
     _round_seed(seed, r) through compute_lighting itself; round 0 (all texels) also yields the
@@ -132,8 +132,8 @@ def compute_lighting_adaptive(scene: Scene, samples: Samples, *, noise_target: f
     channels renormalised. Returns (Lighting, AdaptiveResult); Lighting.rays and timings sum
     over the rounds. A plan without sampled effects runs compute_lighting once, unchanged.
     """
-    from jaxlm.bake.lighting import Lighting, combine, compute_lighting
-    from jaxlm.bake.scene import with_settings
+    from jaxlm.baker.lighting import Lighting, combine, compute_lighting
+    from jaxlm.baker.scene import with_settings
 
     settings = scene.settings
     first = {}

@@ -4,9 +4,9 @@ Each stage is one library call; `bake_scene` runs them in order (jaxlm.contracts
 reports the plan, the rays traced per effect and one timing line per stage, and returns a
 `BakeResult` whose `baked()` is the baked.npz contract (jaxlm.contracts.baked.Baked).
 
-    scene = load_scene("cornell")            # jaxlm.bake.scene: parse, validate, load meshes
+    scene = load_scene("cornell")            # jaxlm.baker.scene: parse, validate, load meshes
     result = bake_scene(scene)               # unwrap (xatlas), raster (+ frames, anti-leak),
-                                             # lighting (jaxlm.bake.lighting), denoise (jaxlm.bake.denoise)
+                                             # lighting (jaxlm.baker.lighting), denoise (jaxlm.baker.denoise)
     result.baked().save("baked.npz")
 """
 
@@ -17,14 +17,14 @@ from typing import Callable
 
 import numpy as np
 
-from jaxlm.bake.adaptive import compute_lighting_adaptive
-from jaxlm.bake.lighting import Lighting, compute_lighting
-from jaxlm.bake.plan import make_plan
-from jaxlm.bake.raster import rasterize
-from jaxlm.bake.scene import load_scene, with_settings
-from jaxlm.bake.trace import Tracer
-from jaxlm.bake.types import Samples, Scene
-from jaxlm.bake.unwrap import Unwrap, unwrap
+from jaxlm.baker.adaptive import compute_lighting_adaptive
+from jaxlm.baker.lighting import Lighting, compute_lighting
+from jaxlm.baker.plan import make_plan
+from jaxlm.baker.raster import rasterize
+from jaxlm.baker.scene import load_scene, with_settings
+from jaxlm.baker.trace import Tracer
+from jaxlm.baker.types import Samples, Scene
+from jaxlm.baker.unwrap import Unwrap, unwrap
 from jaxlm.contracts.baked import Baked
 from jaxlm.contracts.errors import JaxlmError
 from jaxlm.contracts.stages import Stages
@@ -86,10 +86,10 @@ def render_mesh(scene: Scene, unwrapped: Unwrap) -> dict[str, np.ndarray]:
 
 
 def _denoise(lighting: Lighting, samples: Samples, enabled: bool, progress: bool) -> np.ndarray:
-    """The denoise stage: jaxlm.bake.denoise on the sampled part only (a no-op without one)."""
+    """The denoise stage: jaxlm.baker.denoise on the sampled part only (a no-op without one)."""
     if not enabled or lighting.stochastic is None:
         return lighting.texels
-    from jaxlm.bake.denoise import denoise_lighting  # pyoidn loads only when there is noise
+    from jaxlm.baker.denoise import denoise_lighting  # pyoidn loads only when there is noise
 
     return denoise_lighting(lighting, samples, enabled=enabled, progress=progress)
 

@@ -1,4 +1,4 @@
-"""The built-in scenes, as scene dicts in the scene-file format (jaxlm.bake.scene).
+"""The built-in scenes, as scene dicts in the scene-file format (jaxlm.baker.scene).
 
 `cornell` is Mitsuba 3's cornell_box(), rebuilt from its published numbers
 (mitsuba/python/util.py).
@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from jaxlm.bake.transforms import rotate, scale, translate
+from jaxlm.baker.transforms import rotate, scale, translate
 
 _WHITE = [0.885809, 0.698859, 0.666422]
 _GREEN = [0.105421, 0.37798, 0.076425]

@@ -47,7 +47,7 @@ import pyoidn
 from scipy import ndimage
 from tqdm import tqdm
 
-from jaxlm.bake.lighting import combine
+from jaxlm.baker.lighting import combine
 from jaxlm.contracts.arrays import nearest_covered, unit_or_zero
 from jaxlm.contracts.channels import CHANNELS, CONFIGS, config_columns, map_columns
 from jaxlm.contracts.errors import JaxlmError
@@ -293,7 +293,7 @@ def smooth_charts(values: np.ndarray, n_guide: int, normal: np.ndarray, chart: n
 def _smooth_stochastic(stochastic: np.ndarray, samples, chart: np.ndarray) -> np.ndarray:
     """smooth_charts on a bake's denoised stochastic part (N, 30) float32: its colour maps and
     its dir vectors (weighted by the dom luminance, so a texel's direction counts as much as its
-    light, then renormalised), once per distinct config. samples: jaxlm.bake.types.Samples (normal,
+    light, then renormalised), once per distinct config. samples: jaxlm.baker.types.Samples (normal,
     texel_xy, atlas_size); chart: int (N,). Returns float32 (N, 30)."""
     first = CONFIGS[0]
     distinct = [first] + [c for c in CONFIGS[1:]
@@ -321,8 +321,8 @@ def denoise_lighting(lighting, samples, *, enabled: bool = True, smooth: bool = 
                      progress: bool = True) -> np.ndarray:
     """The bake's texels with their stochastic part denoised.
 
-    lighting: jaxlm.bake.lighting.Lighting (texels, delta: the exact part, stochastic: the sampled
-    part or None, both float32 (N, 30)); samples: jaxlm.bake.types.Samples (texel_xy, atlas_size,
+    lighting: jaxlm.baker.lighting.Lighting (texels, delta: the exact part, stochastic: the sampled
+    part or None, both float32 (N, 30)); samples: jaxlm.baker.types.Samples (texel_xy, atlas_size,
     normal, optional extra["chart"], the chart of each sample). smooth: run `smooth_charts`
     after OIDN. Returns lighting.texels itself when disabled or nothing was sampled (the
     denoiser does not run); else `combine(delta, denoised stochastic)`, float32 (N, 30), and

@@ -23,10 +23,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from jaxlm.bake import kernels
-from jaxlm.bake.plan import Emitter, Plan
-from jaxlm.bake.sampling import RectFrame, basis_lobes, lobe_integrals, stratified
-from jaxlm.bake.trace import Tracer
+from jaxlm.baker import kernels
+from jaxlm.baker.plan import Emitter, Plan
+from jaxlm.baker.sampling import RectFrame, basis_lobes, lobe_integrals, stratified
+from jaxlm.baker.trace import Tracer
 from jaxlm.contracts.arrays import unit_or_zero
 from jaxlm.contracts.channels import CHANNELS, CONFIGS, config_columns, map_columns
 
@@ -66,7 +66,7 @@ class Accum:
 
 
 def delta_kind(emitter: Emitter) -> tuple[int, np.ndarray]:
-    """(kind, vec) of a delta emitter for jaxlm.bake.kernels.toward_light."""
+    """(kind, vec) of a delta emitter for jaxlm.baker.kernels.toward_light."""
     if emitter.type == "directional":
         return kernels.DIRECTIONAL, -emitter.direction
     return kernels.POINT, emitter.position
@@ -77,7 +77,7 @@ CONFIG_STARTS = np.array([config_columns(c).start for c in CONFIGS], dtype=np.in
 
 @dataclass(frozen=True)
 class DeltaLights:
-    """The plan's L delta emitters as arrays for the compiled loops (jaxlm.bake.kernels).
+    """The plan's L delta emitters as arrays for the compiled loops (jaxlm.baker.kernels).
 
     kinds: (L,) int64 DIRECTIONAL / POINT; vecs: (L, 3) float64 (unit toward the light, or
     its position); colors: (L, C, 3) float64 per config."""
@@ -101,7 +101,7 @@ def delta_chunk(tracer: Tracer, lights: DeltaLights, position: np.ndarray, norma
 
     position, normal (m, 3), basis (m, 3, 3): C-contiguous float64 or float32; texel_xy (m, 2)
     int their atlas pixels (they order the rays). One compiled loop builds and traces the chunk's
-    shadow rays in Embree packets, one shades (jaxlm.bake.kernels). Returns the number of culled
+    shadow rays in Embree packets, one shades (jaxlm.baker.kernels). Returns the number of culled
     (texel, light) pairs.
     """
     visible = np.empty((len(lights.kinds), len(position)), dtype=bool)

@@ -5,7 +5,7 @@ Embree itself also traces packets (`rtcOccluded8`), which suits the bake's coher
 neighbouring texels toward the same light. This module binds the few Embree 4 calls it needs with
 ctypes, and compiled loops (numba, without the GIL) fill and trace the packets:
 `EmbreeScene.occluded` for ray arrays, and `packet_set` / `packet_trace` / `packet_occluded` for
-loops that build their rays as they go (jaxlm.bake.kernels.trace_delta). benchmarks/bake.py compares them with bare embreex;
+loops that build their rays as they go (jaxlm.baker.kernels.trace_delta). benchmarks/bake.py compares them with bare embreex;
 on this AVX2 machine, packets of 4 and 16 were slower than 8 in a trial.
 
 Same semantics as embreex: tnear 0, a ray is occluded by any triangle hit within (0, tfar).
@@ -44,7 +44,7 @@ def _find_library() -> str:
     found = sorted(glob.glob(os.path.join(site, "embreex.libs", "libembree4*.so*")))
     path = found[0] if found else ctypes.util.find_library("embree4")
     if not path:
-        raise ImportError("jaxlm.bake.embree: no Embree 4 library (looked in embreex.libs, the system)")
+        raise ImportError("jaxlm.baker.embree: no Embree 4 library (looked in embreex.libs, the system)")
     return path
 
 

@@ -16,12 +16,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from jaxlm.bake.direct import delta_kind, hemisphere_weights, normalised_mean
-from jaxlm.bake.kernels import delta_light_rays
-from jaxlm.bake.plan import Plan
-from jaxlm.bake.sampling import (RectFrame, cosine_around, lobe_integrals, padded, stratified,
+from jaxlm.baker.direct import delta_kind, hemisphere_weights, normalised_mean
+from jaxlm.baker.kernels import delta_light_rays
+from jaxlm.baker.plan import Plan
+from jaxlm.baker.sampling import (RectFrame, cosine_around, lobe_integrals, padded, stratified,
                            uniforms)
-from jaxlm.bake.trace import Tracer
+from jaxlm.baker.trace import Tracer
 from jaxlm.contracts.channels import CONFIGS
 
 

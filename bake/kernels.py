@@ -2,7 +2,7 @@
 
 The delta pass spends a few flops per ray; as numpy it cost more than embree's tracing (about
 90 array passes per texel and light). Per chunk of texels, `trace_delta` builds the shadow rays
-toward every delta light and traces them in Embree packets of 8 (jaxlm.bake.embree) in one loop, and
+toward every delta light and traces them in Embree packets of 8 (jaxlm.baker.embree) in one loop, and
 `shade_delta` turns their visibility into the 30 float32 channels in another, recomputing each
 light's direction rather than storing it; both in float64 (from float64 or float32 samples), in
 a fixed order (same bytes for any chunking or thread count). `delta_rays` is the one-light form,
@@ -16,7 +16,7 @@ import math
 import numba
 import numpy as np
 
-from jaxlm.bake import embree
+from jaxlm.baker import embree
 
 FAR = 1e37
 DIRECTIONAL, POINT = 0, 1
@@ -25,7 +25,7 @@ DIRECTIONAL, POINT = 0, 1
 @numba.njit(nogil=True, cache=True, inline="always")
 def ray_offset(x, y, z, base, per_position):
     """The ray-origin offset at point (x, y, z): base + per_position · max|coordinate|, as
-    jaxlm.bake.trace.Tracer.eps computes it from its `eps_terms`."""
+    jaxlm.baker.trace.Tracer.eps computes it from its `eps_terms`."""
     return base + per_position * max(max(abs(x), abs(y)), abs(z))
 
 
@@ -122,7 +122,7 @@ def trace_delta(packet, position, normal, texel_xy, eps_base, eps_per_position, 
                 visible):
     """Trace the shadow rays of m texels toward every delta light; returns how many were traced.
 
-    packet: a jaxlm.bake.embree packet of the scene; position, normal (m, 3) float32 or float64;
+    packet: a jaxlm.baker.embree packet of the scene; position, normal (m, 3) float32 or float64;
     texel_xy (m, 2) int atlas pixels; eps_base, eps_per_position: the `ray_offset` terms;
     kinds (L,) int64, vecs (L, 3) float64: the lights (as in `toward_light`). visible (L, m)
     bool out: the pair's ray was traced and reached the light. Rays run light by light in
@@ -245,14 +245,14 @@ def delta_light_rays(kind: int, vec: np.ndarray, position: np.ndarray, normal: n
 
 def warm_up(packet) -> None:
     """Load (or compile, on first use) the compiled loops now, outside any timed pass; packet:
-    a jaxlm.bake.embree packet (Tracer.packet)."""
+    a jaxlm.baker.embree packet (Tracer.packet)."""
     position = np.zeros((1, 3))
     normal = np.array([[0.0, 0.0, 1.0]])
     delta_light_rays(DIRECTIONAL, np.array([0.0, 0.0, 1.0]), position, normal, np.ones(1))
     kinds = np.array([DIRECTIONAL, POINT])
     vecs = np.array([[0.0, 0.0, 1.0], [0.0, 0.0, 1.0]])
     visible = np.empty((2, 1), bool)
-    basis = np.zeros((1, 3, 3))             # float64, int32, as jaxlm.bake.types.Samples holds them
+    basis = np.zeros((1, 3, 3))             # float64, int32, as jaxlm.baker.types.Samples holds them
     trace_delta(packet, position, normal, np.zeros((1, 2), np.int32), 1e-3, 1e-6, kinds, vecs,
                 visible)
     shade_delta(position, normal, basis, kinds, vecs, np.ones((2, 2, 3)),

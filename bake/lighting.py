@@ -20,12 +20,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from jaxlm.bake import kernels
-from jaxlm.bake.direct import DeltaLights, delta_chunk, sampled_chunk
-from jaxlm.bake.indirect import indirect_chunk
-from jaxlm.bake.plan import Plan, make_plan
-from jaxlm.bake.trace import Tracer
-from jaxlm.bake.types import Samples, Scene
+from jaxlm.baker import kernels
+from jaxlm.baker.direct import DeltaLights, delta_chunk, sampled_chunk
+from jaxlm.baker.indirect import indirect_chunk
+from jaxlm.baker.plan import Plan, make_plan
+from jaxlm.baker.trace import Tracer
+from jaxlm.baker.types import Samples, Scene
 from jaxlm.contracts.channels import CONFIGS, N_CHANNELS, map_columns
 
 DELTA_CHUNK = 1 << 16    # texels per delta-pass work item (1 << 14 traced 3% slower)
@@ -111,7 +111,7 @@ def _zeros(shape: tuple[int, int]) -> np.ndarray:
 
 def compute_lighting(scene: Scene, samples: Samples, *, progress: bool = True,
                      threads: int | None = None, tracer: Tracer | None = None) -> Lighting:
-    """Light every sample of `samples` as `scene` calls for (see jaxlm.bake.plan and jaxlm.bake.direct).
+    """Light every sample of `samples` as `scene` calls for (see jaxlm.baker.plan and jaxlm.baker.direct).
 
     threads: tracing threads (default os.cpu_count()); the result does not depend on it.
     tracer: an existing Tracer of the scene's mesh to reuse (its `threads` then apply).

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from jaxlm.bake.types import Light, Scene
+from jaxlm.baker.types import Light, Scene
 from jaxlm.contracts.channels import CONFIGS
 
 DELTA_TYPES = ("directional", "point")

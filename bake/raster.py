@@ -22,11 +22,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from jaxlm.bake.frames import rnm_basis, tangent_frames, texture_tangents
-from jaxlm.bake.normals import face_normals
-from jaxlm.bake.trace import Tracer
-from jaxlm.bake.types import Samples, Scene
-from jaxlm.bake.unwrap import Unwrap
+from jaxlm.baker.frames import rnm_basis, tangent_frames, texture_tangents
+from jaxlm.baker.normals import face_normals
+from jaxlm.baker.trace import Tracer
+from jaxlm.baker.types import Samples, Scene
+from jaxlm.baker.unwrap import Unwrap
 from jaxlm.contracts.arrays import unit_and_length
 
 CHUNK = 1 << 20          # candidate texels per chunk

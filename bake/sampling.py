@@ -129,7 +129,7 @@ class RectFrame:
         self.ax, self.ay = linear[:, 0].copy(), linear[:, 1].copy()
         cross = np.cross(self.ax, self.ay)
         self.area = 4.0 * float(np.linalg.norm(cross))
-        # The scene format's emission normal (jaxlm.bake.scene): T e_x × T e_y, local +z for a
+        # The scene format's emission normal (jaxlm.baker.scene): T e_x × T e_y, local +z for a
         # rotation, for any T (a mirroring T does not flip it; the mesh quad faces it too).
         self.normal = cross / max(float(np.linalg.norm(cross)), 1e-300)
         self.corners = np.array([self.centre + s * self.ax + r * self.ay

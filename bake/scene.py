@@ -24,13 +24,13 @@ Its faces are marked in `Scene.face_light` (and in baked.npz as `mesh_light`), s
 renderer can replace exactly those faces by its own emitter shape. A light in only one config
 is still a surface in both: the lamp is there, switched off.
 
-Meshes are concatenated into one world-space triangle soup (`jaxlm.bake.types.Scene`). A transform
+Meshes are concatenated into one world-space triangle soup (`jaxlm.baker.types.Scene`). A transform
 with a negative determinant reverses the winding so that face normals still point outward.
 Per-corner shading normals come from the file's vertex normals when it has them, else from
 angle-weighted vertex normals that are used only where they lie within 30 degrees of the face
-normal (hard edges stay flat; boxes stay flat): jaxlm.bake.normals.
+normal (hard edges stay flat; boxes stay flat): jaxlm.baker.normals.
 
-The built-in scenes (jaxlm.bake.builtin) are scene dicts in this format; `load_scene` takes
+The built-in scenes (jaxlm.baker.builtin) are scene dicts in this format; `load_scene` takes
 their names too.
 
 `load_scene` also accepts a bare mesh file (.obj, .ply, .glb, .gltf, .stl): it is baked under
@@ -48,10 +48,10 @@ from typing import Any
 
 import numpy as np
 
-from jaxlm.bake.builtin import BUILTIN_SCENES
-from jaxlm.bake.normals import corner_normals
-from jaxlm.bake.transforms import rotate
-from jaxlm.bake.types import BakeSettings, Light, Scene
+from jaxlm.baker.builtin import BUILTIN_SCENES
+from jaxlm.baker.normals import corner_normals
+from jaxlm.baker.transforms import rotate
+from jaxlm.baker.types import BakeSettings, Light, Scene
 from jaxlm.contracts.errors import JaxlmError
 
 MESH_SUFFIXES = (".obj", ".ply", ".glb", ".gltf", ".stl")

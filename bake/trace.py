@@ -1,6 +1,6 @@
 """Ray queries over Embree, threaded, with ray counting.
 
-Closest hits go through embreex, occlusion through jaxlm.bake.embree's packets of 8 on the same Embree
+Closest hits go through embreex, occlusion through jaxlm.baker.embree's packets of 8 on the same Embree
 library (embreex has no packet queries). Both trace with the GIL released, so the bake runs its
 chunks of work on a thread pool (`Tracer.map`): each worker builds its rays with numpy or numba
 (which also release the GIL), traces them and shades them.
@@ -25,7 +25,7 @@ from embreex import rtcore_scene as rtcs
 from embreex.mesh_construction import TriangleMesh
 from tqdm import tqdm
 
-from jaxlm.bake.embree import EmbreeScene
+from jaxlm.baker.embree import EmbreeScene
 from jaxlm.contracts.arrays import unit_or_zero
 from jaxlm.contracts.errors import JaxlmError
 
@@ -90,7 +90,7 @@ class Tracer:
     @property
     def eps_terms(self) -> tuple[float, float]:
         """(base, per_position): eps(p) = base + per_position · max|p_xyz| (for compiled loops,
-        jaxlm.bake.kernels.ray_offset)."""
+        jaxlm.baker.kernels.ray_offset)."""
         return EPS_EXTENT * self.extent, EPS_POSITION
 
     def eps(self, position: np.ndarray) -> np.ndarray:
@@ -105,7 +105,7 @@ class Tracer:
         return (position + self.eps(position)[:, None] * side).astype(np.float32)
 
     def packet(self):
-        """A new jaxlm.bake.embree ray packet of the scene, for a compiled loop on one thread."""
+        """A new jaxlm.baker.embree ray packet of the scene, for a compiled loop on one thread."""
         return self._packets.packet()
 
     def count(self, effect: str, n: int, seconds: float) -> None:
@@ -138,7 +138,7 @@ class Tracer:
 
         origins: (n, 3) float32; directions: (n, 3) or (1, 3) float32 (one shared direction);
         tmax: (n,) or None (unbounded). Traced on the calling thread in packets of 8
-        (jaxlm.bake.embree).
+        (jaxlm.baker.embree).
         """
         n = len(origins)
         if n == 0:
@@ -192,7 +192,7 @@ class Tracer:
 
 def occlusion_rate(tracer: Tracer, origins: np.ndarray, directions: np.ndarray,
                    tfar: np.ndarray, *, packets: bool = False) -> float:
-    """Occlusion rays per second of bare embreex (packets: of jaxlm.bake.embree's packets of 8) on
+    """Occlusion rays per second of bare embreex (packets: of jaxlm.baker.embree's packets of 8) on
     prepared rays: origins, directions (n, 3) float32, tfar (n,) float32; in chunks of
     CHUNK_RAYS over `tracer`'s thread pool size, only the tracer running while the clock runs
     (after one warm-up chunk per thread)."""
@@ -219,7 +219,7 @@ def raw_occlusion_rate(tracer: Tracer, n: int = 2_000_000, seed: int = 0,
                        position: np.ndarray | None = None,
                        normal: np.ndarray | None = None, packets: bool = False) -> float:
     """Occlusion rays per second of bare embreex on `tracer`'s scene and threads: the ceiling
-    (packets: of jaxlm.bake.embree's packets of 8 instead).
+    (packets: of jaxlm.baker.embree's packets of 8 instead).
 
     Random unbounded rays, prepared beforehand so only embreex runs while the clock runs, in
     chunks of CHUNK_RAYS over the same thread pool size as the bake. Without `position`,

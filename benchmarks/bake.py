@@ -4,9 +4,9 @@ point light, direct light only, at 1024^2 and 3500^2 (about 12 M texels, the stu
 Each size runs in its own subprocess so that its peak memory (ru_maxrss) is its own. Per size
 it prints texels, rays per effect, the direct pass's rays/s, wall time per stage (load, unwrap,
 bvh, raster incl. anti-leak, lighting, write) and peak memory; and, in the same process on the
-same machine, the raw embreex occlusion-ray rate (jaxlm.bake.trace.raw_occlusion_rate: random rays
+same machine, the raw embreex occlusion-ray rate (jaxlm.baker.trace.raw_occlusion_rate: random rays
 through the level; --raw-repeats runs before and as many after the bake, median), the ceiling
-of this stack. The direct pass traces in Embree packets of 8 (jaxlm.bake.embree), which embreex does
+of this stack. The direct pass traces in Embree packets of 8 (jaxlm.baker.embree), which embreex does
 not offer, so it can pass that ceiling. Three more rates tell where time goes: "in trace", the
 pass's rays over the time inside its tracing loop (ray building and Embree); raw on rays leaving
 the samples into their hemisphere; and "bake bare": the bake's own shadow rays (a sample of its
@@ -38,17 +38,17 @@ from jaxlm.reference.scenes import MONASTERY_SCENE
 
 
 def bake_ray_rate(tracer, scene, samples, total_rays: int, max_rays: int = 4_000_000) -> float:
-    """Bare embreex rate (jaxlm.bake.trace.occlusion_rate) on the bake's own shadow rays: those of
+    """Bare embreex rate (jaxlm.baker.trace.occlusion_rate) on the bake's own shadow rays: those of
     every k-th delta-pass chunk (k so that about max_rays rays are replayed), each chunk's rays
-    in the bake's order (light by light; jaxlm.bake.kernels.delta_light_rays builds the same rays as
+    in the bake's order (light by light; jaxlm.baker.kernels.delta_light_rays builds the same rays as
     the pass); total_rays: the bake's delta rays."""
     import numpy as np
 
-    from jaxlm.bake.direct import DeltaLights
-    from jaxlm.bake.kernels import delta_light_rays
-    from jaxlm.bake.lighting import DELTA_CHUNK
-    from jaxlm.bake.plan import make_plan
-    from jaxlm.bake.trace import occlusion_rate
+    from jaxlm.baker.direct import DeltaLights
+    from jaxlm.baker.kernels import delta_light_rays
+    from jaxlm.baker.lighting import DELTA_CHUNK
+    from jaxlm.baker.plan import make_plan
+    from jaxlm.baker.trace import occlusion_rate
 
     lights = DeltaLights.of(make_plan(scene))
     n = len(samples.position)
@@ -67,10 +67,10 @@ def bake_ray_rate(tracer, scene, samples, total_rays: int, max_rays: int = 4_000
 
 def child(size: int, scene_path: str, threads: int | None, out: str | None, raw_repeats: int) -> dict:
     """Bake one size in this process; returns the figures as a dict."""
-    from jaxlm.bake.bake import bake_scene
-    from jaxlm.bake.io import write_baked
-    from jaxlm.bake.scene import load_scene, with_settings
-    from jaxlm.bake.trace import Tracer, raw_occlusion_rate
+    from jaxlm.baker.bake import bake_scene
+    from jaxlm.baker.io import write_baked
+    from jaxlm.baker.scene import load_scene, with_settings
+    from jaxlm.baker.trace import Tracer, raw_occlusion_rate
 
     t0 = time.perf_counter()
     scene = with_settings(load_scene(scene_path), resolution=size, bounces=0)
@@ -85,7 +85,7 @@ def child(size: int, scene_path: str, threads: int | None, out: str | None, raw_
         write_baked(out, result.baked())
         stages["write"] = time.perf_counter() - t0
     raw += [raw_occlusion_rate(tracer, seed=raw_repeats + i) for i in range(raw_repeats)]
-    # the same random rays in jaxlm.bake.embree's packets of 8 (what the direct pass traces with)
+    # the same random rays in jaxlm.baker.embree's packets of 8 (what the direct pass traces with)
     packets = [raw_occlusion_rate(tracer, seed=i, packets=True) for i in range(raw_repeats)]
     # the same ceiling on rays like the bake's: leaving the samples into their hemisphere
     surface = [raw_occlusion_rate(tracer, seed=i, position=result.samples.position,
@@ -130,11 +130,11 @@ def print_table(rows: list[dict]) -> None:
               f"{r['peak_rss_gb']:>8.2f}")
     print("direct Mray/s: delta-pass rays per wall second of the pass; in trace: the same rays "
           "counting only time inside its tracing loop (ray building + Embree packets);\nraw: "
-          "jaxlm.bake.trace.raw_occlusion_rate (random rays in the level's bounding box, median); "
+          "jaxlm.baker.trace.raw_occlusion_rate (random rays in the level's bounding box, median); "
           "ratio = direct / raw;\nsurf. raw: the same on rays "
           "leaving random samples into their normal's hemisphere (like the bake's shadow rays);\nbake "
           "bare: the bake's own shadow rays (every k-th chunk, ~4 M rays) traced by bare embreex "
-          "(median), ratio = direct / bake bare;\nraw pkt8: the raw random rays in jaxlm.bake.embree's "
+          "(median), ratio = direct / bake bare;\nraw pkt8: the raw random rays in jaxlm.baker.embree's "
           "packets of 8 (median), ratio = direct / raw pkt8.")
     print()
     for r in rows:
@@ -150,7 +150,7 @@ def print_table(rows: list[dict]) -> None:
         packet_ratio = r["direct_rays_per_s"] / r["raw_packet_rays_per_s"]
         print(f"goal {r['size']}: direct pass at {ratio:.0%} of raw embreex (goal >= 70%): "
               f"{'met' if ratio >= 0.7 else 'NOT met'}; at {packet_ratio:.0%} of the same random "
-              f"rays in jaxlm.bake.embree packets")
+              f"rays in jaxlm.baker.embree packets")
     for r in big:
         total = sum(r["stages"].values())
         print(f"goal {r['size']} ({r['texels']:,} texels): total {total:.0f} s (goal <= 180 s): "

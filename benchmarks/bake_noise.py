@@ -13,7 +13,7 @@ rows:
   (it includes the reference's own noise, ~0.5% at 4096 samples);
 - bias: mean ratio baker / Mitsuba 3 of the b maps (both configs) on a fixed random subsample
   of texels (jaxlm.reference.mitsuba, `--ref-spp` samples), seed 0;
-- merge: reduction 1 - M/N of the exact greedy merge at eps = 1% (jaxlm.merge.exact), seed 0.
+- merge: reduction 1 - M/N of the exact greedy merge at eps = 1% (jaxlm.merging.exact), seed 0.
 The last rows per scene bake `--ref-samples` (4096) samples, one seed: the goal compares the
 64-sample denoised merge reduction with theirs (raw and denoised both printed). That bake is
 cached in bench_data()/bake_noise_cache (jaxlm.studies.data), keyed by the scene, texels and
@@ -51,8 +51,8 @@ from jaxlm.studies.data import bench_data
 
 def monastery_texels_per_unit(resolution: int = 3500) -> tuple[float, object, object]:
     """The density of the full level's atlas at `resolution`, with its unwrap and coverage."""
-    from jaxlm.bake.raster import cover
-    from jaxlm.bake.unwrap import unwrap
+    from jaxlm.baker.raster import cover
+    from jaxlm.baker.unwrap import unwrap
 
     mesh = trimesh.load(SHARED_LEVEL, force="mesh", process=False)
     v, f = np.asarray(mesh.vertices, np.float64), np.asarray(mesh.faces, np.int64)
@@ -129,7 +129,7 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--ref-texels", type=int, default=256, help="texels compared with Mitsuba")
     p.add_argument("--ref-spp", type=int, default=4096, help="Mitsuba samples (0: skip)")
     p.add_argument("--smooth", action=argparse.BooleanOptionalAction, default=True,
-                   help="the edge-aware smoothing after OIDN (jaxlm.bake.denoise.smooth_charts)")
+                   help="the edge-aware smoothing after OIDN (jaxlm.baker.denoise.smooth_charts)")
     p.add_argument("--json", type=Path, help="also write the rows here")
     args = p.parse_args(argv)
 

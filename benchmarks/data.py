@@ -26,8 +26,8 @@ from jaxlm.studies.data import BAKE_NOISE_ROWS, MONASTERY_SIZES, bench_data, mon
 
 def bake_monastery(size: int, path: Path) -> None:
     """Bake MONASTERY_SCENE at size² (its other settings as the file says) and write baked.npz."""
-    from jaxlm.bake.bake import bake
-    from jaxlm.bake.io import write_baked
+    from jaxlm.baker.bake import bake
+    from jaxlm.baker.io import write_baked
 
     write_baked(path, bake(str(MONASTERY_SCENE), resolution=size, progress=True, log=print))
 

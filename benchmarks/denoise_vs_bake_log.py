@@ -33,7 +33,7 @@ def main() -> None:
     p.add_argument("baked", type=Path, metavar="BAKED.npz", help="the bake whose atlas is denoised")
     p.add_argument("--bake-log", type=Path, metavar="LOG", help="its `jaxlm bake` log, for the stage times")
     p.add_argument("--smooth", action=argparse.BooleanOptionalAction, default=True,
-                   help="the edge-aware smoothing after OIDN (jaxlm.bake.denoise.smooth_charts)")
+                   help="the edge-aware smoothing after OIDN (jaxlm.baker.denoise.smooth_charts)")
     args = p.parse_args()
 
     baked = Baked.load(args.baked)

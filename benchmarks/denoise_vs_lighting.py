@@ -5,7 +5,7 @@ there.
 Lighting all texels takes hours on a 2-core machine, so it is timed on a seeded uniform random
 `--lighting-subset` of the texels in `--subset-batches` batches: a texel's lighting cost does
 not depend on the other texels, and the batches' spread gives the estimate's standard error
-(printed as such). The denoiser (jaxlm.bake.denoise: OIDN, then the edge-aware smoothing
+(printed as such). The denoiser (jaxlm.baker.denoise: OIDN, then the edge-aware smoothing
 unless `--no-smooth`) runs on the whole real atlas (its charts and normals) with noisy
 stand-in maps: its time depends on the atlas, not on the values.
 benchmarks/denoise_vs_bake_log.py measures the same on a real bake instead.
@@ -60,7 +60,7 @@ def main() -> None:
     p.add_argument("--subset-batches", type=int, default=8,
                    help="batches of that subset (their spread gives the standard error)")
     p.add_argument("--smooth", action=argparse.BooleanOptionalAction, default=True,
-                   help="the edge-aware smoothing after OIDN (jaxlm.bake.denoise.smooth_charts)")
+                   help="the edge-aware smoothing after OIDN (jaxlm.baker.denoise.smooth_charts)")
     args = p.parse_args()
 
     d = {"meshes": [{"path": str(SHARED_LEVEL), "albedo": [0.64, 0.64, 0.64]}], "lights": [SUN, SKY],

@@ -7,7 +7,7 @@ DIR defaults to the benchmark data (jaxlm.studies.data.bench_data(): $JAXLM_BENC
 .bench_data/ in the repository; `python -m benchmarks.data` makes its bakes). Each (data set,
 method) runs in its own subprocess (jaxlm.studies.merge_runs), so that its peak resident
 memory (ru_maxrss) is its own; runs on 4 M+ texels take /tmp/jaxlm-heavy.lock first. Every
-method of jaxlm.merge.METHODS meets on monastery_900 and monastery_1600 (215k and 1.04 M
+method of jaxlm.merging.METHODS meets on monastery_900 and monastery_1600 (215k and 1.04 M
 texels); the 12 M goal is checked on monastery_4800 (13.3 M texels). Times are wall seconds:
 "cold" is the first call (jit compilation included), "time" the median of the warm repeats.
 "vs exact" is the reduction divided by the exact merge's on the same data. Methods:
@@ -16,7 +16,7 @@ texels); the 12 M goal is checked on monastery_4800 (13.3 M texels). Times are w
 - kmeans-exact: the study's fast method (kmeans++ clusters, exact merge per cluster);
 - grid: the fast merge with buckets that are valid by construction (cell width <= 1 in u)
   instead of coarse buckets plus the rule: the alternative that lost.
-Synthetic rows (jaxlm.merge.synthetic) are extra and labelled so.
+Synthetic rows (jaxlm.merging.synthetic) are extra and labelled so.
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from jaxlm.merge import METHODS
+from jaxlm.merging import METHODS
 from jaxlm.studies.data import bench_data
 from jaxlm.studies.merge_runs import run_config
 

@@ -99,14 +99,14 @@ def print_layouts(name: str, rows: list[dict]) -> None:
 
 def step_table(baked_path: Path, seed: int) -> None:
     """The block stage step by step: surrogate, real BC error and time after each step."""
-    import jaxlm.merge
+    import jaxlm.merging
     from jaxlm.blocks import partition, surrogate
     from jaxlm.blocks.layout import zorder
     from jaxlm.blocks.refine import passes_for, refine_pass
 
     baked = Baked.load(baked_path)
     texels = baked.texels
-    result = jaxlm.merge.merge(texels, seed=seed, progress=False)
+    result = jaxlm.merging.merge(texels, seed=seed, progress=False)
     group, merged = np.asarray(result.group), np.asarray(result.merged)
     m = len(merged)
     first = np.empty(m, np.int64)
@@ -138,8 +138,8 @@ def step_table(baked_path: Path, seed: int) -> None:
 
 
 def synthetic_baked(n: int, path: Path, seed: int) -> Path:
-    """Write a synthetic baked.npz (jaxlm.merge.synthetic texels on a square raster) to path."""
-    from jaxlm.merge.synthetic import lightmap_texels
+    """Write a synthetic baked.npz (jaxlm.merging.synthetic texels on a square raster) to path."""
+    from jaxlm.merging.synthetic import lightmap_texels
 
     side = int(np.ceil(np.sqrt(n)))
     idx = np.arange(n)
@@ -154,7 +154,7 @@ def main() -> None:
     p.add_argument("--monastery", type=int, nargs="+", default=[], metavar="SIZE",
                    help="also the monastery bakes of these sizes in the benchmark data")
     p.add_argument("--synthetic", type=int, default=0, metavar="N",
-                   help="also a synthetic bake of N texels (jaxlm.merge.synthetic), e.g. 12000000 for the time goal")
+                   help="also a synthetic bake of N texels (jaxlm.merging.synthetic), e.g. 12000000 for the time goal")
     p.add_argument("--layouts", nargs="+", choices=LAYOUTS, default=list(LAYOUTS), help="layouts to run")
     p.add_argument("--repeats", type=int, default=1, help="runs per layout; the wall time is their median")
     p.add_argument("--seed", type=int, default=0)

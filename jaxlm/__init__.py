@@ -9,7 +9,7 @@ The whole pipeline from Python (each step is also a `jaxlm` command):
     optimized = jaxlm.optimize(baked)               # -> jaxlm.Optimized, in memory
     optimized.save("out/cornell")                   # OUT/: DDS textures, optimized.npz, report.json
     assert jaxlm.verify(baked, "out/cornell") == []
-    image = jaxlm.render(baked, optimized_dir="out/cornell")   # uint8 (H, W, 3)
+    image = jaxlm.render(baked, optimized=optimized)   # uint8 (H, W, 3)
 
 Names load on first use, so `import jaxlm` stays light and JAX starts only when needed
 (`jaxlm merge --coordinator` must start jax.distributed before anything uses JAX).

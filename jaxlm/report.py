@@ -21,8 +21,8 @@ from jaxlm.contracts.channels import LIGHTING, texture_columns
 from jaxlm.contracts.errors import JaxlmError
 from jaxlm.contracts.files import atomic_path
 from jaxlm.contracts.optimized import Optimized
-from jaxlm.render import Camera, changed_mask, png_bytes, render_all, shade
-from jaxlm.render.compare import lighting_map
+from jaxlm.rendering import Camera, changed_mask, png_bytes, render_all, shade
+from jaxlm.rendering.compare import lighting_map
 from jaxlm.studies.view_error import log_difference
 
 BAKED_KEYS = ("baked", "baked_path", "input")  # where report.json may record its input

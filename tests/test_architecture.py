@@ -18,9 +18,9 @@ PACKAGE_DIRS = {name: ROOT / path for name, path in PYPROJECT["tool"]["setuptool
 # subpackage and any of lower rank, never one of the same or a higher rank.
 LAYERS = {
     "contracts": 0,
-    "bake": 1, "merge": 1, "blocks": 1, "bc": 1,
-    "optimize": 2,
-    "verify": 3, "render": 3, "reference": 3,
+    "baker": 1, "merging": 1, "blocks": 1, "bc": 1,
+    "pipeline": 2,
+    "verification": 3, "rendering": 3, "reference": 3,
     "studies": 4,
     "report": 5,
     "cli": 6,

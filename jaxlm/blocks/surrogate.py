@@ -14,7 +14,7 @@ endpoints and indices, plus SPREAD_WEIGHT times the squared spread along the lin
 index and endpoint quantization (and the half-float palette's curvature) that grow with the
 segment's length. SPREAD_WEIGHT is a least-squares fit of jaxlm.bc.bc6h's real per-block
 squared log error to (residual, spread) on 2,500 blocks of synthetic lightmap texels
-(jaxlm.merge.synthetic; real error ~ 1.59 residual + 0.0047 spread).
+(jaxlm.merging.synthetic; real error ~ 1.59 residual + 0.0047 spread).
 """
 
 from __future__ import annotations

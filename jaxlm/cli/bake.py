@@ -52,8 +52,8 @@ def register(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from jaxlm.bake.bake import bake
-    from jaxlm.bake.io import check_bake_outputs, write_baked
+    from jaxlm.baker.bake import bake
+    from jaxlm.baker.io import check_bake_outputs, write_baked
     from jaxlm.cli import echo
 
     check_bake_outputs(args.output, args.exr, inputs=[args.scene] if Path(args.scene).exists() else [],

@@ -1,9 +1,9 @@
-"""`jaxlm merge baked.npz -o merged.npz`: group texels that satisfy the merge rule (jaxlm.merge)."""
+"""`jaxlm merge baked.npz -o merged.npz`: group texels that satisfy the merge rule (jaxlm.merging)."""
 
 from __future__ import annotations
 
-from jaxlm.merge import DEFAULT_ABS_TOL, DEFAULT_EPS, DEFAULT_MAX_CLUSTER_SIZE, METHODS, merge_file
-from jaxlm.merge.devices import DEFAULT_TIMEOUT_S, is_writer
+from jaxlm.merging import DEFAULT_ABS_TOL, DEFAULT_EPS, DEFAULT_MAX_CLUSTER_SIZE, METHODS, merge_file
+from jaxlm.merging.devices import DEFAULT_TIMEOUT_S, is_writer
 
 METHOD_HELP = ("fast: jitted kmeans++ + bucketed rounds (default); exact: the study's reference algorithm "
                "(up to ~1 M texels); kmeans-exact: the study's fast method; grid: fast with buckets valid "

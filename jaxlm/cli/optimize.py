@@ -1,10 +1,10 @@
-"""`jaxlm optimize baked.npz -o OUT`: merge, assign blocks, BC-encode, write OUT/ (jaxlm.optimize)."""
+"""`jaxlm optimize baked.npz -o OUT`: merge, assign blocks, BC-encode, write OUT/ (jaxlm.pipeline)."""
 
 from __future__ import annotations
 
 from jaxlm.cli.merge import METHOD_HELP, add_rule_options
-from jaxlm.merge import METHODS
-from jaxlm.optimize import LAYOUTS, optimize_file
+from jaxlm.merging import METHODS
+from jaxlm.pipeline import LAYOUTS, optimize_file
 
 
 def register(subparsers) -> None:

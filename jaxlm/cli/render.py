@@ -57,7 +57,7 @@ def register(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     from jaxlm.cli import echo
     from jaxlm.contracts.files import check_output
-    from jaxlm.render import parse_camera, render, write_png
+    from jaxlm.rendering import parse_camera, render, write_png
 
     check_output(args.output, inputs=[args.baked] + ([args.optimized] if args.optimized else []), what="-o")
     camera = parse_camera(args.camera) if args.camera else None

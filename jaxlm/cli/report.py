@@ -33,7 +33,7 @@ def run(args: argparse.Namespace) -> int:
     from jaxlm.cli import echo
     from jaxlm.cli.render import parse_size
     from jaxlm.contracts.files import check_output
-    from jaxlm.render import parse_camera
+    from jaxlm.rendering import parse_camera
     from jaxlm.report import write_report
 
     check_output(args.output, inputs=[args.out] + ([args.baked] if args.baked else []), what="-o")

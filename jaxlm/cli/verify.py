@@ -1,10 +1,10 @@
-"""`jaxlm verify baked.npz OUT`: re-check an optimize output (jaxlm.verify); exit 1 on any problem."""
+"""`jaxlm verify baked.npz OUT`: re-check an optimize output (jaxlm.verification); exit 1 on any problem."""
 
 from __future__ import annotations
 
 import sys
 
-from jaxlm.verify import verify
+from jaxlm.verification import verify
 
 
 def register(subparsers) -> None:

@@ -29,7 +29,7 @@ SAMPLED = {"samples": 1024, "denoise": False}
 
 def cornell(**bake) -> tuple[dict, Path]:
     """The built-in `cornell` scene dict (lamp hq+lq, point light lq only)."""
-    from jaxlm.bake.builtin import cornell_dict
+    from jaxlm.baker.builtin import cornell_dict
 
     d = cornell_dict()
     d["bake"].update(bake)
@@ -89,8 +89,8 @@ CASES = {
 
 def bake_case(name: str, **bake) -> Baked:
     """Bake case `name` (bake settings overridden by `bake`)."""
-    from jaxlm.bake.bake import bake_scene
-    from jaxlm.bake.scene import scene_from_dict
+    from jaxlm.baker.bake import bake_scene
+    from jaxlm.baker.scene import scene_from_dict
 
     d, base = CASES[name].scene()
     d = copy.deepcopy(d)

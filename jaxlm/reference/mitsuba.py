@@ -103,7 +103,7 @@ class RefScene:
 
     def offsets(self, p: np.ndarray) -> np.ndarray:
         """(m,) ray origin offsets along n for points p (m, 3): the baker's convention
-        (jaxlm.bake.trace: 1e-5 · extent + 4e-6 · max|p|), so that both sides test the same rays."""
+        (jaxlm.baker.trace: 1e-5 · extent + 4e-6 · max|p|), so that both sides test the same rays."""
         return 1e-5 * self.extent + 4e-6 * np.abs(p).max(axis=1)
 
 

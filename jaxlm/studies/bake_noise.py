@@ -3,7 +3,7 @@ texel, denoised or not (benchmarks/bake_noise.py's rows, notebooks/accuracy_vs_t
 section), and the denoiser's own time (benchmarks/denoise_*.py).
 
 A row (ROW_KEYS) is one (scene, spp, denoise) bake: the lighting stage runs twice (seeds 0 and
-1) on the same atlas, the denoiser (jaxlm.bake.denoise) on each when on:
+1) on the same atlas, the denoiser (jaxlm.baker.denoise) on each when on:
 - bake_s: wall seconds of the lighting stage (seed 0) plus the denoiser when it is on;
   denoise_s: the denoiser's part;
 - noise: (median, RMS) over lit b-map entries of |a − b| / (sqrt(2)·(a + b)/2) for the two
@@ -13,7 +13,7 @@ A row (ROW_KEYS) is one (scene, spp, denoise) bake: the lighting stage runs twic
   (raw, seed 0) per lit entry; it includes the reference's own noise;
 - bias: Σ baker / Σ Mitsuba 3 of the b maps (both configs) on a seeded random subsample of
   texels (jaxlm.reference.mitsuba), seed 0; None when not measured;
-- merge: reduction 1 − M/N of the exact greedy merge at eps = 1% (jaxlm.merge.exact), seed 0;
+- merge: reduction 1 − M/N of the exact greedy merge at eps = 1% (jaxlm.merging.exact), seed 0;
 - texels: N.
 The last rows per scene are the reference bake's (`ref_samples`, one seed).
 """
@@ -37,7 +37,7 @@ SKY = {"type": "sky", "radiance": [0.35, 0.45, 0.6]}
 B_MAPS = np.concatenate([np.arange(N_CHANNELS)[map_columns(c, m)] for c in CONFIGS for m in ("b0", "b1", "b2")])
 ROW_KEYS = ("scene", "spp", "denoise", "bake_s", "denoise_s", "noise", "bias", "merge", "texels")
 # What a cached bake depends on besides the scene: the lighting code and the texel layout
-# (modules of jaxlm.bake).
+# (modules of jaxlm.baker).
 LIGHTING_CODE = ("direct", "indirect", "kernels", "lighting", "plan", "raster", "sampling",
                  "scene", "trace", "unwrap")
 HEADER = ("| scene      |   spp | dn  |   bake s |   dn s | noise med | noise rms |   err med |"
@@ -49,7 +49,7 @@ HEADER = ("| scene      |   spp | dn  |   bake s |   dn s | noise med | noise rm
 def cornell_gi(resolution: int) -> tuple[dict, Path]:
     """The built-in Cornell box (rect lamp, lq point light) with a sky through its open side,
     one bounce, at `resolution`²: (scene dict, base folder)."""
-    from jaxlm.bake.builtin import cornell_dict
+    from jaxlm.baker.builtin import cornell_dict
 
     d = cornell_dict()
     d["lights"].append(dict(SKY))
@@ -60,11 +60,11 @@ def cornell_gi(resolution: int) -> tuple[dict, Path]:
 def prepare(d: dict, base_dir: Path):
     """(scene, tracer, samples, geometry) of a scene dict: unwrapped and rasterized once;
     geometry is a Baked of its samples and mesh whose texels are zero (not lit here)."""
-    from jaxlm.bake.bake import render_mesh
-    from jaxlm.bake.raster import rasterize
-    from jaxlm.bake.scene import scene_from_dict
-    from jaxlm.bake.trace import Tracer
-    from jaxlm.bake.unwrap import unwrap
+    from jaxlm.baker.bake import render_mesh
+    from jaxlm.baker.raster import rasterize
+    from jaxlm.baker.scene import scene_from_dict
+    from jaxlm.baker.trace import Tracer
+    from jaxlm.baker.unwrap import unwrap
 
     scene = scene_from_dict(d, base_dir)
     s = scene.settings
@@ -83,8 +83,8 @@ def prepare(d: dict, base_dir: Path):
 
 def light(scene, tracer, samples, spp: int, seed: int):
     """(Lighting, seconds) of one lighting pass at `spp` samples per texel."""
-    from jaxlm.bake.lighting import compute_lighting
-    from jaxlm.bake.scene import with_settings
+    from jaxlm.baker.lighting import compute_lighting
+    from jaxlm.baker.scene import with_settings
 
     start = time.perf_counter()
     lighting = compute_lighting(with_settings(scene, samples=spp, seed=seed), samples,
@@ -96,15 +96,15 @@ def cached_light(name: str, scene, tracer, samples, spp: int, seed: int, cache_d
     """`light`, kept in cache_dir (None: not cached) keyed by the scene, the texels, spp,
     seed and the lighting code's source (LIGHTING_CODE): a 4096-sample reference is baked
     once per code version. The seconds are those of the bake that filled the cache."""
-    import jaxlm.bake
-    from jaxlm.bake.lighting import Lighting, combine
-    from jaxlm.bake.plan import make_plan
+    import jaxlm.baker
+    from jaxlm.baker.lighting import Lighting, combine
+    from jaxlm.baker.plan import make_plan
 
     if cache_dir is None:
         return light(scene, tracer, samples, spp, seed)
     key = hashlib.sha256(scene.source_json.encode() + samples.position.tobytes())
     for module in LIGHTING_CODE:
-        key.update((Path(jaxlm.bake.__file__).parent / f"{module}.py").read_bytes())
+        key.update((Path(jaxlm.baker.__file__).parent / f"{module}.py").read_bytes())
     path = Path(cache_dir) / f"{name}_{spp}spp_seed{seed}_{key.hexdigest()[:16]}.npz"
     if path.exists():
         z = np.load(path)
@@ -143,8 +143,8 @@ def mean_ratio(texels: np.ndarray, idx: np.ndarray, reference: np.ndarray) -> fl
 
 def merge_reduction(texels: np.ndarray) -> float:
     """1 − M/N of the exact greedy merge at eps = 1% (default abs_tol), seed 0."""
-    from jaxlm.merge.criterion import DEFAULT_ABS_TOL
-    from jaxlm.merge.exact import exact_merge
+    from jaxlm.merging.criterion import DEFAULT_ABS_TOL
+    from jaxlm.merging.exact import exact_merge
 
     group = exact_merge(texels, eps=0.01, abs_tol=DEFAULT_ABS_TOL, seed=0, progress=False)
     return 1.0 - (int(group.max()) + 1) / len(texels)
@@ -165,7 +165,7 @@ def run_scene(name: str, d: dict, base_dir: Path, *, samples: Sequence[int], ref
     `ref_samples` reference rows (that bake cached in cache_dir). ref_spp > 0 measures the
     bias against Mitsuba 3 at that many samples on `ref_texels` texels. smooth: the
     edge-aware smoothing after OIDN. Prints each row as it is done."""
-    from jaxlm.bake.denoise import denoise_lighting
+    from jaxlm.baker.denoise import denoise_lighting
 
     t0 = time.perf_counter()
     scene, tracer, atlas, geometry = prepare(d, base_dir)
@@ -263,11 +263,11 @@ def series(rows: list[dict], scene: str, denoise: bool) -> dict[str, np.ndarray]
 
 
 def denoise_seconds(stochastic: np.ndarray, samples, smooth: bool, what: str) -> float:
-    """Seconds of the bake's denoise stage (jaxlm.bake.denoise.denoise_lighting) on stand-in
+    """Seconds of the bake's denoise stage (jaxlm.baker.denoise.denoise_lighting) on stand-in
     sampled texels float32 (N, 30) over `samples`' atlas (texel_xy, normal, atlas_size,
     extra["chart"]); prints them and their parts after `what`."""
-    from jaxlm.bake.denoise import denoise_lighting
-    from jaxlm.bake.lighting import Lighting
+    from jaxlm.baker.denoise import denoise_lighting
+    from jaxlm.baker.lighting import Lighting
 
     lighting = Lighting(texels=stochastic, delta=np.zeros_like(stochastic), stochastic=stochastic,
                         rays={}, culled={}, plan=None)

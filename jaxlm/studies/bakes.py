@@ -5,7 +5,7 @@ the camera each is viewed from."""
 from __future__ import annotations
 
 from jaxlm.contracts.baked import Baked
-from jaxlm.render import Camera, default_camera
+from jaxlm.rendering import Camera, default_camera
 from jaxlm.studies.data import monastery_bake
 
 CORNELL_RESOLUTION = {"small": 64, "full": 256}
@@ -29,8 +29,8 @@ def study_camera(name: str, baked: Baked, size: tuple[int, int]) -> Camera:
 
 def bake_cornell(resolution: int) -> Baked:
     """The built-in Cornell box baked now at `resolution`²."""
-    from jaxlm.bake.bake import bake_scene
-    from jaxlm.bake.scene import builtin_scene, with_settings
+    from jaxlm.baker.bake import bake_scene
+    from jaxlm.baker.scene import builtin_scene, with_settings
 
     scene = with_settings(builtin_scene("cornell"), resolution=resolution)
     return bake_scene(scene, progress=False, log=None).baked()

@@ -45,7 +45,7 @@ def lighting_rmsle(merged: np.ndarray, texels: np.ndarray, group: np.ndarray, or
     """Mean RMSLE over the eight lighting maps of the texels float32 (N, 30) once their merged
     texels float32 (M, 30) (group int (N,)) are placed in blocks by `order` (jaxlm.blocks
     order, padded) and BC6H-encoded and decoded."""
-    from jaxlm.optimize import block_layout, texture_errors
+    from jaxlm.pipeline import block_layout, texture_errors
 
     source, pixel, _ = block_layout(order, len(merged))
     xy = pixel[group]

@@ -175,7 +175,7 @@ def direction_cell_errors(texels: np.ndarray, cells: Cells, config: str = "hq",
     "component_excess": max over members/components of |x−m| / (eps|m| + abs_tol);
     "lit": every member has a direction (unlit texels store dir = 0 and count as angle 0).
     """
-    from jaxlm.merge.criterion import excess_ratio, members_ok
+    from jaxlm.merging.criterion import excess_ratio, members_ok
 
     d = texels[:, map_columns(config, "dir")]
     mean = np.repeat(cell_means(d, cells), cells.count, axis=0)

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from jaxlm.contracts.baked import Baked
-from jaxlm.merge import METHODS
+from jaxlm.merging import METHODS
 from jaxlm.studies.bc_blocks import lighting_blocks, lighting_rmsle
 from jaxlm.studies.merge_runs import run_config
 from jaxlm.studies.timing import median_time
@@ -42,9 +42,9 @@ def merge_methods_front(spec: str, n: int, methods=METHODS, repeats: int = 3) ->
 
 
 def fast_settings_front(texels: np.ndarray, cluster_sizes: tuple[int, ...], repeats: int = 2) -> list[Point]:
-    """jaxlm.merge.merge(method="fast") of texels float32 (N, 30) at several max_cluster_size
+    """jaxlm.merging.merge(method="fast") of texels float32 (N, 30) at several max_cluster_size
     settings, in this process (median_time: one warm-up run, then the median)."""
-    from jaxlm.merge import merge
+    from jaxlm.merging import merge
 
     points = []
     for size in cluster_sizes:

@@ -30,9 +30,9 @@ XLA_FLAGS = f"--xla_force_host_platform_device_count={os.cpu_count()}"
 
 def load(spec: str) -> np.ndarray:
     """float32 (N, 30) texels of a data set: a baked.npz path, 'path@N' (its first N texels: a
-    few whole charts) or 'synthetic:N' (jaxlm.merge.synthetic)."""
+    few whole charts) or 'synthetic:N' (jaxlm.merging.synthetic)."""
     if spec.startswith("synthetic:"):
-        from jaxlm.merge.synthetic import lightmap_texels
+        from jaxlm.merging.synthetic import lightmap_texels
         return lightmap_texels(int(spec.split(":")[1]), seed=1)
     path, _, first = spec.partition("@")
     with np.load(path) as f:  # only the texels: the run measures the merge
@@ -44,7 +44,7 @@ def worker(spec: str, method: str, repeats: int) -> dict:
     """Merge data set `spec` with `method` (default rule, seed 0) `repeats` times in this
     process: N, M, reduction, cold (first run) and time (median of the others) in seconds,
     peak_bytes (this process), input_bytes, violations of the rule, the last run's timings."""
-    from jaxlm.merge import criterion, merge
+    from jaxlm.merging import criterion, merge
 
     texels = load(spec)
     times, result = [], None

@@ -10,7 +10,7 @@ from typing import Callable
 import numpy as np
 
 from jaxlm.contracts.baked import Baked
-from jaxlm.render import View, auto_exposure, view_lighting
+from jaxlm.rendering import View, auto_exposure, view_lighting
 from jaxlm.studies.view_error import VISIBLE_LEVELS, level_difference, log_difference
 
 
@@ -38,7 +38,7 @@ def merge_sweep(texels: np.ndarray, settings: list[tuple[float, float]],
     """Run `merge(texels, eps=, abs_tol=, seed=)` → group int (N,) for each (eps, abs_tol)
     and measure reduction, time and (given a view and its bake) the view error of the
     texels (float32 (N, 30)) replaced by their group means."""
-    from jaxlm.merge.criterion import group_means
+    from jaxlm.merging.criterion import group_means
 
     points = []
     if view is not None:
@@ -60,7 +60,7 @@ def merge_sweep(texels: np.ndarray, settings: list[tuple[float, float]],
 
 
 def merge_function(method: str) -> Callable[..., np.ndarray]:
-    """merge(texels, eps=, abs_tol=, seed=) -> group int32 (N,) with jaxlm.merge.merge."""
-    from jaxlm.merge import merge
+    """merge(texels, eps=, abs_tol=, seed=) -> group int32 (N,) with jaxlm.merging.merge."""
+    from jaxlm.merging import merge
 
     return lambda texels, **kw: merge(texels, method=method, progress=False, **kw).group

@@ -1,14 +1,14 @@
 """Per-pixel differences between two renders of a bake's lighting: in log2 space, in 8-bit
 levels after tone mapping, and relative; and an image of where they lie.
 
-Lighting arrays are float (P, 3) linear RGB, one row per hit pixel of a jaxlm.render View.
+Lighting arrays are float (P, 3) linear RGB, one row per hit pixel of a jaxlm.rendering View.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from jaxlm.render import View, tonemap
+from jaxlm.rendering import View, tonemap
 
 REL_FLOOR = 1e-6     # relative differences count denominators below this as this: no 0/0 when unlit
 VISIBLE_LEVELS = 2   # a pixel differing by more than this many 8-bit levels counts as visible

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from jaxlm.bake.types import BakeSettings, Light, Samples, Scene
+from jaxlm.baker.types import BakeSettings, Light, Samples, Scene
 
 RNM = np.array([[0.81649661, 0.0, 0.57735026],
                 [-0.40824822, 0.70710677, 0.57735026],

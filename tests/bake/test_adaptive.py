@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from jaxlm.bake.adaptive import sample_adaptively
+from jaxlm.baker.adaptive import sample_adaptively
 from jaxlm.contracts.errors import JaxlmError
 
 
@@ -72,11 +72,11 @@ def test_bad_noise_target_raises(target):
 
 @pytest.fixture(scope="module")
 def cornell_small():
-    from jaxlm.bake.raster import rasterize
-    from jaxlm.bake.builtin import cornell_dict
-    from jaxlm.bake.scene import scene_from_dict
-    from jaxlm.bake.trace import Tracer
-    from jaxlm.bake.unwrap import unwrap
+    from jaxlm.baker.raster import rasterize
+    from jaxlm.baker.builtin import cornell_dict
+    from jaxlm.baker.scene import scene_from_dict
+    from jaxlm.baker.trace import Tracer
+    from jaxlm.baker.unwrap import unwrap
 
     d = cornell_dict()
     d["lights"].append({"type": "sky", "radiance": [0.4, 0.5, 0.6]})
@@ -88,8 +88,8 @@ def cornell_small():
 
 
 def test_adaptive_bake_spends_less_where_quiet_and_agrees_with_fixed(cornell_small):
-    from jaxlm.bake.adaptive import compute_lighting_adaptive
-    from jaxlm.bake.lighting import compute_lighting
+    from jaxlm.baker.adaptive import compute_lighting_adaptive
+    from jaxlm.baker.lighting import compute_lighting
 
     scene, tracer, samples = cornell_small
     lines = []
@@ -111,9 +111,9 @@ def test_adaptive_bake_spends_less_where_quiet_and_agrees_with_fixed(cornell_sma
 
 
 def test_bake_noise_target_setting_runs_adaptive_and_prints_the_spend():
-    from jaxlm.bake.bake import bake_scene
-    from jaxlm.bake.builtin import cornell_dict
-    from jaxlm.bake.scene import scene_from_dict
+    from jaxlm.baker.bake import bake_scene
+    from jaxlm.baker.builtin import cornell_dict
+    from jaxlm.baker.scene import scene_from_dict
 
     d = cornell_dict()
     d["bake"].update(resolution=32, samples=64, noise_target=0.5)

@@ -98,12 +98,12 @@ def test_same_seed_same_bytes(tmp_path):
 
 
 def test_interrupted_bake_leaves_no_output(tmp_path, monkeypatch, capsys):
-    import jaxlm.bake.bake
+    import jaxlm.baker.bake
 
     def interrupt(*args, **kwargs):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(jaxlm.bake.bake, "compute_lighting", interrupt)
+    monkeypatch.setattr(jaxlm.baker.bake, "compute_lighting", interrupt)
     out = tmp_path / "baked.npz"
     assert main(["bake", "cornell", "-o", str(out), "--exr", str(tmp_path / "exr"), *FAST]) == 130
     assert list(tmp_path.iterdir()) == []
@@ -111,12 +111,12 @@ def test_interrupted_bake_leaves_no_output(tmp_path, monkeypatch, capsys):
 
 
 def test_failing_write_leaves_no_output(tmp_path, monkeypatch, capsys):
-    import jaxlm.bake.io
+    import jaxlm.baker.io
 
     def broken(*args, **kwargs):
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr(jaxlm.bake.io, "write_exr_maps", broken)
+    monkeypatch.setattr(jaxlm.baker.io, "write_exr_maps", broken)
     assert main(["bake", "cornell", "-o", str(tmp_path / "baked.npz"), "--exr", str(tmp_path / "exr"), *FAST]) == 2
     assert capsys.readouterr().err.strip().splitlines() == ["jaxlm bake: error: No space left on device"]
     assert list(tmp_path.iterdir()) == []

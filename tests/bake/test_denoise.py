@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
-from jaxlm.bake import denoise as dn
-from jaxlm.bake.lighting import combine
+from jaxlm.baker import denoise as dn
+from jaxlm.baker.lighting import combine
 from jaxlm.contracts.errors import JaxlmError
 from jaxlm.contracts.channels import CHANNELS
 
@@ -182,8 +182,8 @@ def test_denoise_lighting_does_not_run_when_off_or_nothing_sampled(monkeypatch):
 
 def bake(d, **settings):
     """bake_scene of a scene dict with denoising off, so one lighting pass serves both ways."""
-    from jaxlm.bake.bake import bake_scene
-    from jaxlm.bake.scene import scene_from_dict
+    from jaxlm.baker.bake import bake_scene
+    from jaxlm.baker.scene import scene_from_dict
 
     d = {**d, "bake": {**d["bake"], **settings, "denoise": False}}
     return bake_scene(scene_from_dict(d, "."), progress=False, log=None)
@@ -206,7 +206,7 @@ def median_seed_noise(a, b):
 def cornell_gi():
     """The Cornell box, 1 bounce, its lamp plus a sky through the open side, 16 spp, two seeds:
     (results, denoised texels) per seed."""
-    from jaxlm.bake.builtin import cornell_dict
+    from jaxlm.baker.builtin import cornell_dict
 
     d = cornell_dict()
     d["lights"].append({"type": "sky", "radiance": [0.4, 0.5, 0.6]})
@@ -229,7 +229,10 @@ def test_denoising_cuts_the_noise_between_two_seeds_5x(cornell_gi):
 @pytest.mark.slow
 @pytest.mark.mitsuba
 def test_denoised_bake_is_unbiased_against_mitsuba(cornell_gi):
-    mitsuba_ref = pytest.importorskip("mitsuba_ref", reason="Mitsuba 3 not importable")
+    from jaxlm.reference import mitsuba as mitsuba_ref
+
+    if reason := mitsuba_ref.unavailable():
+        pytest.skip(reason)
     result, denoised = cornell_gi[0]
     baked = result.baked()
     idx = np.sort(np.random.default_rng(0).choice(len(denoised), 400, replace=False))

@@ -3,7 +3,7 @@
 import numba
 import numpy as np
 
-from jaxlm.bake import denoise as dn
+from jaxlm.baker import denoise as dn
 
 from test_denoise import atlas, mc_noise
 

@@ -1,11 +1,11 @@
-"""jaxlm.bake.direct through compute_lighting: analytic values, hard cases, determinism."""
+"""jaxlm.baker.direct through compute_lighting: analytic values, hard cases, determinism."""
 
 import dataclasses
 
 import numpy as np
 import pytest
 
-from jaxlm.bake.lighting import combine, compute_lighting
+from jaxlm.baker.lighting import combine, compute_lighting
 from jaxlm.contracts.channels import CHANNELS
 from lighting_scenes import RNM, box, grid_samples, make_scene, point, rect, sky, sun
 

@@ -1,12 +1,12 @@
-"""jaxlm.bake.kernels' delta-pass loops: the same rays and visibility as the per-light loop, Tracer.offset
+"""jaxlm.baker.kernels' delta-pass loops: the same rays and visibility as the per-light loop, Tracer.offset
 and Tracer.occluded, and a delta pass whose bytes do not depend on chunking, threads or black
 lights."""
 
 import numpy as np
 
-from jaxlm.bake import kernels, lighting
-from jaxlm.bake.lighting import compute_lighting
-from jaxlm.bake.trace import Tracer
+from jaxlm.baker import kernels, lighting
+from jaxlm.baker.lighting import compute_lighting
+from jaxlm.baker.trace import Tracer
 from jaxlm.contracts.channels import CHANNELS
 from lighting_scenes import grid_samples, make_scene, merge, point, quad, sun
 

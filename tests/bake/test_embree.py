@@ -1,11 +1,11 @@
-"""jaxlm.bake.embree: packet occlusion agrees with embreex's single rays, honours tfar and a shared
+"""jaxlm.baker.embree: packet occlusion agrees with embreex's single rays, honours tfar and a shared
 direction, masks a partial last packet, and an empty scene occludes nothing."""
 
 import numpy as np
 from embreex import rtcore_scene as rtcs
 from embreex.mesh_construction import TriangleMesh
 
-from jaxlm.bake.embree import EmbreeScene
+from jaxlm.baker.embree import EmbreeScene
 from lighting_scenes import box, merge, quad
 
 

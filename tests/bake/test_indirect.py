@@ -1,9 +1,9 @@
-"""jaxlm.bake.indirect: one-bounce light from a lit ceiling, escapes, determinism."""
+"""jaxlm.baker.indirect: one-bounce light from a lit ceiling, escapes, determinism."""
 
 import numpy as np
 
-from jaxlm.bake.lighting import compute_lighting
-from jaxlm.bake.types import BakeSettings, Scene
+from jaxlm.baker.lighting import compute_lighting
+from jaxlm.baker.types import BakeSettings, Scene
 from jaxlm.contracts.channels import CHANNELS
 from lighting_scenes import RNM, grid_samples, make_scene, quad, sky, sun
 

@@ -1,9 +1,9 @@
-"""jaxlm.bake.plan and the ray-count rule: only the effects the scene calls for, each light once."""
+"""jaxlm.baker.plan and the ray-count rule: only the effects the scene calls for, each light once."""
 
 import numpy as np
 
-from jaxlm.bake.lighting import compute_lighting
-from jaxlm.bake.plan import make_plan
+from jaxlm.baker.lighting import compute_lighting
+from jaxlm.baker.plan import make_plan
 from jaxlm.contracts.channels import CHANNELS
 from lighting_scenes import grid_samples, make_scene, point, rect, sky, sun
 

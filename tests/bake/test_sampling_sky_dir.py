@@ -8,8 +8,8 @@ WALL = {"shape": "rectangle", "transform": [[0, 0, 1, 5], [0, 5, 0, 0], [-5, 0, 
 
 
 def sky_bake(meshes, samples):
-    from jaxlm.bake.bake import bake_scene
-    from jaxlm.bake.scene import scene_from_dict
+    from jaxlm.baker.bake import bake_scene
+    from jaxlm.baker.scene import scene_from_dict
 
     d = {"meshes": meshes, "lights": [{"type": "sky", "radiance": [1.0, 1.0, 1.0]}],
          "bake": {"resolution": 64, "bounces": 0, "samples": samples, "seed": 0, "denoise": False}}

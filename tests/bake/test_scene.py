@@ -1,4 +1,4 @@
-"""jaxlm.bake.scene, .builtin, .normals: the scene JSON, its validation (one clear error,
+"""jaxlm.baker.scene, .builtin, .normals: the scene JSON, its validation (one clear error,
 nothing written), `cornell`, the mesh normals."""
 
 import json
@@ -6,9 +6,9 @@ import json
 import numpy as np
 import pytest
 
-from jaxlm.bake.builtin import cornell_dict
-from jaxlm.bake.normals import corner_normals, face_normals
-from jaxlm.bake.scene import builtin_scene, load_scene, scene_from_dict, with_settings
+from jaxlm.baker.builtin import cornell_dict
+from jaxlm.baker.normals import corner_normals, face_normals
+from jaxlm.baker.scene import builtin_scene, load_scene, scene_from_dict, with_settings
 from jaxlm.cli import main
 from jaxlm.contracts.errors import JaxlmError
 

@@ -1,8 +1,8 @@
-"""jaxlm.bake.trace: embreex queries, origin offsets, ray counts, threads."""
+"""jaxlm.baker.trace: embreex queries, origin offsets, ray counts, threads."""
 
 import numpy as np
 
-from jaxlm.bake.trace import Tracer, raw_occlusion_rate
+from jaxlm.baker.trace import Tracer, raw_occlusion_rate
 from lighting_scenes import box, merge, quad
 
 

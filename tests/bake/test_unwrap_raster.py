@@ -1,13 +1,13 @@
-"""jaxlm.bake.unwrap, jaxlm.bake.raster, jaxlm.bake.frames: atlas, coverage, frames, RNM basis, anti-leak."""
+"""jaxlm.baker.unwrap, jaxlm.baker.raster, jaxlm.baker.frames: atlas, coverage, frames, RNM basis, anti-leak."""
 
 import numpy as np
 import pytest
 
-from jaxlm.bake.frames import RNM_TANGENT_SPACE, rnm_basis, tangent_frames, texture_tangents
-from jaxlm.bake.raster import BARY_INSET, cover, rasterize, sample_geometry
-from jaxlm.bake.scene import builtin_scene, scene_from_dict, with_settings
-from jaxlm.bake.trace import Tracer
-from jaxlm.bake.unwrap import unwrap
+from jaxlm.baker.frames import RNM_TANGENT_SPACE, rnm_basis, tangent_frames, texture_tangents
+from jaxlm.baker.raster import BARY_INSET, cover, rasterize, sample_geometry
+from jaxlm.baker.scene import builtin_scene, scene_from_dict, with_settings
+from jaxlm.baker.trace import Tracer
+from jaxlm.baker.unwrap import unwrap
 
 
 def test_cover_quad_owns_every_texel_once():
@@ -124,7 +124,7 @@ def test_antileak_moves_floor_samples_out_of_the_box(tmp_path):
 
 
 def test_degenerate_and_coincident_faces_bake_without_nan(tmp_path):
-    from jaxlm.bake.bake import bake_scene
+    from jaxlm.baker.bake import bake_scene
 
     d = floor_with_box()
     d["meshes"].append(dict(d["meshes"][0]))                     # a coincident floor
@@ -142,7 +142,7 @@ def test_degenerate_and_coincident_faces_bake_without_nan(tmp_path):
 
 @pytest.mark.parametrize("scale", [1e-3, 1e4])
 def test_scene_scale_changes_nothing(tmp_path, scale):
-    from jaxlm.bake.bake import bake_scene
+    from jaxlm.baker.bake import bake_scene
 
     unit = bake_scene(scene_from_dict(floor_with_box(1.0), tmp_path), progress=False, log=None)
     scaled_scene = scene_from_dict(floor_with_box(scale), tmp_path)
@@ -186,8 +186,8 @@ def test_coverage_grows_with_resolution(tmp_path, shape):
     density: a box at 32² got 6 samples, against 165 at 24²)."""
     import trimesh
 
-    from jaxlm.bake.bake import bake_scene
-    from jaxlm.bake.scene import load_scene
+    from jaxlm.baker.bake import bake_scene
+    from jaxlm.baker.scene import load_scene
 
     if shape == "cornell":
         scene = builtin_scene("cornell")
@@ -205,7 +205,7 @@ def test_coverage_grows_with_resolution(tmp_path, shape):
 
 
 def test_useless_coverage_is_an_error(monkeypatch):
-    from jaxlm.bake import bake as bake_module
+    from jaxlm.baker import bake as bake_module
     from jaxlm.contracts.errors import JaxlmError
 
     monkeypatch.setattr(bake_module, "MIN_COVERAGE", 0.99)

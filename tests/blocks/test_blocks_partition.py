@@ -8,7 +8,7 @@ from jaxlm.blocks.partition import BLOCK, median_split_order, pad_order, princip
 from jaxlm.blocks.refine import _resplit, refine_pass
 from jaxlm.blocks.surrogate import COMPONENT_MAJOR, SPREAD_WEIGHT, block_cost, error_space, total_cost
 from jaxlm.contracts.errors import JaxlmError
-from jaxlm.merge.synthetic import lightmap_texels
+from jaxlm.merging.synthetic import lightmap_texels
 
 
 def _features(m, seed=0):

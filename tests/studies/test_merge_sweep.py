@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-import jaxlm.render as R
+import jaxlm.rendering as R
 from jaxlm.contracts.baked import Baked
-from jaxlm.merge.exact import exact_merge
+from jaxlm.merging.exact import exact_merge
 from jaxlm.studies.merge_sweep import merge_sweep
 from synthetic_baked import synthetic_baked
 

@@ -7,8 +7,8 @@ import pytest
 
 from jaxlm.cli import main
 from jaxlm.contracts.files import save_npz
-from jaxlm.merge import criterion
-from jaxlm.merge.synthetic import lightmap_texels
+from jaxlm.merging import criterion
+from jaxlm.merging.synthetic import lightmap_texels
 
 
 def baked(path, texels, **extra):

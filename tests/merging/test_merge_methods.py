@@ -5,8 +5,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 from jaxlm.contracts.errors import JaxlmError
-from jaxlm.merge import METHODS, criterion, merge
-from jaxlm.merge.synthetic import lightmap_texels
+from jaxlm.merging import METHODS, criterion, merge
+from jaxlm.merging.synthetic import lightmap_texels
 
 SETTINGS = settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 

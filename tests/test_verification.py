@@ -10,9 +10,9 @@ import pytest
 
 from jaxlm.cli import main
 from jaxlm.contracts.files import save_npz
-from jaxlm.verify import verify
+from jaxlm.verification import verify
 
-from test_optimize import small_baked
+from test_pipeline import small_baked
 
 
 @pytest.fixture(scope="module")

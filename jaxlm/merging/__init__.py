@@ -26,8 +26,8 @@ from jaxlm.contracts.errors import JaxlmError
 from jaxlm.contracts.files import check_finite
 from jaxlm.contracts.merged import Merged
 from jaxlm.contracts.stages import Stages
-from jaxlm.merge import criterion, devices, exact, fast, kmeans
-from jaxlm.merge.criterion import DEFAULT_ABS_TOL, DEFAULT_EPS
+from jaxlm.merging import criterion, devices, exact, fast, kmeans
+from jaxlm.merging.criterion import DEFAULT_ABS_TOL, DEFAULT_EPS
 
 METHODS = ("fast", "exact", "kmeans-exact", "grid")   # the one list: CLI, optimize, studies
 DEFAULT_MAX_CLUSTER_SIZE = 100_000  # the study's cluster cap

@@ -1,10 +1,10 @@
-"""The rule, the validator and repair (jaxlm.merge.criterion)."""
+"""The rule, the validator and repair (jaxlm.merging.criterion)."""
 
 import numpy as np
 import pytest
 
 from jaxlm.contracts.errors import JaxlmError
-from jaxlm.merge import criterion
+from jaxlm.merging import criterion
 
 
 def test_tie_is_valid_and_just_past_it_is_not():

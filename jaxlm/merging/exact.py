@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 from tqdm import tqdm
 
-from jaxlm.merge import criterion
+from jaxlm.merging import criterion
 
 
 def float_keys(values: np.ndarray) -> np.ndarray:

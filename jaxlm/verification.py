@@ -2,12 +2,12 @@
 
 Checks, each failure one line in the returned list:
 - optimized.npz: keys, shapes, dtypes, finiteness, atlas_size multiples of 4;
-- the merge rule: jaxlm.merge.criterion.validate(texels, group, eps, abs_tol, merged);
+- the merge rule: jaxlm.merging.criterion.validate(texels, group, eps, abs_tol, merged);
 - the remap: inside the atlas; all members of a group on one pixel; distinct groups on
   distinct pixels (group -> pixel is injective);
 - the DDS files: present, decoded by imagecodecs.dds_decode (bcdec, not jaxlm's decoder),
   atlas-sized, DX10 format 95 for lighting and 96 or 98 for directions;
-- the errors: recomputed from those decodes against the baked texels (jaxlm.optimize's
+- the errors: recomputed from those decodes against the baked texels (jaxlm.pipeline's
   definitions) and compared with report.json, as are N, M, formats and byte counts.
 """
 
@@ -24,8 +24,8 @@ from jaxlm.contracts.channels import N_CHANNELS, TEXTURES, is_direction, texture
 from jaxlm.contracts.dds import DIRECTION_FORMATS, HEADER_BYTES, LIGHTING_FORMATS, decode_dds, dds_format
 from jaxlm.contracts.errors import JaxlmError
 from jaxlm.contracts.files import load_npz
-from jaxlm.merge import criterion
-from jaxlm.optimize import summarize, texture_errors
+from jaxlm.merging import criterion
+from jaxlm.pipeline import summarize, texture_errors
 
 RTOL = 1e-4  # report.json vs recomputed errors: same definitions, only summation order differs
 

@@ -7,8 +7,8 @@ import sys
 
 SCRIPT = """
 import hashlib, jax, numpy as np
-from jaxlm.merge import merge
-from jaxlm.merge.synthetic import lightmap_texels
+from jaxlm.merging import merge
+from jaxlm.merging.synthetic import lightmap_texels
 texels = lightmap_texels(6000, seed=11, chart_texels=700)
 r = merge(texels, method="fast", seed=3, max_cluster_size=2000, progress=False)
 print(len(jax.devices()), hashlib.sha256(r.group.tobytes() + r.merged.tobytes()).hexdigest(), r.stats["M"])

@@ -10,7 +10,7 @@ import numpy as np
 from jaxlm.contracts.baked import Baked
 from jaxlm.contracts.channels import CONFIGS, map_columns
 from jaxlm.contracts.errors import JaxlmError
-from jaxlm.render.view import View
+from jaxlm.rendering.view import View
 
 BACKGROUND = np.array([24, 24, 32], np.uint8)   # misses: dark blue-grey, unlike any unlit wall
 DIFF_RED = np.array([1.0, 0.0, 0.0], np.float32)

@@ -8,7 +8,7 @@ import numpy as np
 from jaxlm.contracts.dds import LIGHTING_FORMATS
 from jaxlm.contracts.errors import JaxlmError
 from jaxlm.contracts.optimized import Optimized
-from jaxlm.render.shading import BASIS_MAPS
+from jaxlm.rendering.shading import BASIS_MAPS
 
 
 def optimized_texels(optimized: Optimized, config: str, rows: np.ndarray,

@@ -36,7 +36,7 @@ from jax.sharding import PartitionSpec as P
 from tqdm import tqdm
 
 from jaxlm.contracts.stages import Stages
-from jaxlm.merge import criterion, devices, grid, kmeans
+from jaxlm.merging import criterion, devices, grid, kmeans
 
 # Coarse to fine: reduction against time measured on the monastery bakes and synthetic data.
 DEFAULT_PASSES = ((32.0, 16), (16.0, 8), (8.0, 8), (32.0, 8), (16.0, 8))  # (bucket width in u, max rounds)

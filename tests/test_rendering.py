@@ -1,4 +1,4 @@
-"""jaxlm.render and `jaxlm render`, on a hand-built baked box (tests/synthetic_baked.py)."""
+"""jaxlm.rendering and `jaxlm render`, on a hand-built baked box (tests/synthetic_baked.py)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-import jaxlm.render as R
+import jaxlm.rendering as R
 from jaxlm.contracts.baked import Baked
 from jaxlm.contracts.dds import BC7_UNORM
 from jaxlm.contracts.errors import JaxlmError

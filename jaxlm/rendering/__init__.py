@@ -5,11 +5,11 @@ lightmap UV; the nearest atlas texel gives three RNM basis irradiances b0, b1, b
 original texels or from the decoded optimized textures), and they are combined with the
 surface normal the way Half-Life 2's shaders do. The result is tone-mapped to 8-bit sRGB.
 
-The pieces compose: `trace_view` (rays → texel per pixel, jaxlm.render.view) runs once, then
-`shade` (jaxlm.render.shading) turns any per-texel lighting into an image, so
+The pieces compose: `trace_view` (rays → texel per pixel, jaxlm.rendering.view) runs once, then
+`shade` (jaxlm.rendering.shading) turns any per-texel lighting into an image, so
 before/after/diff views share one trace and one exposure. Cameras live in
-jaxlm.render.camera, the optimized side of a comparison in jaxlm.render.compare, PNG output
-in jaxlm.render.images.
+jaxlm.rendering.camera, the optimized side of a comparison in jaxlm.rendering.compare, PNG output
+in jaxlm.rendering.images.
 """
 
 from __future__ import annotations
@@ -21,13 +21,13 @@ import numpy as np
 from jaxlm.contracts.baked import Baked
 from jaxlm.contracts.errors import JaxlmError
 from jaxlm.contracts.optimized import Optimized
-from jaxlm.render.camera import BUILTIN_CAMERAS, Camera, auto_camera, default_camera, parse_camera
-from jaxlm.render.compare import changed_mask, merged_mask, optimized_texels
-from jaxlm.render.images import png_bytes, write_png
-from jaxlm.render.shading import (BACKGROUND, auto_exposure, basis_irradiance, check_config,
+from jaxlm.rendering.camera import BUILTIN_CAMERAS, Camera, auto_camera, default_camera, parse_camera
+from jaxlm.rendering.compare import changed_mask, merged_mask, optimized_texels
+from jaxlm.rendering.images import png_bytes, write_png
+from jaxlm.rendering.shading import (BACKGROUND, auto_exposure, basis_irradiance, check_config,
                                   hit_lighting, rnm_lighting, rnm_weights, shade, tonemap,
                                   view_lighting)
-from jaxlm.render.view import View, check_renderable, primary_rays, trace_primary, trace_view
+from jaxlm.rendering.view import View, check_renderable, primary_rays, trace_primary, trace_view
 
 __all__ = ["BACKGROUND", "BUILTIN_CAMERAS", "Camera", "DIFF_MODES", "Renders", "View",
            "auto_camera", "auto_exposure", "basis_irradiance", "changed_mask", "default_camera",

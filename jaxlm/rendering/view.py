@@ -9,7 +9,7 @@ import numpy as np
 from jaxlm.contracts.arrays import fill_index
 from jaxlm.contracts.baked import Baked
 from jaxlm.contracts.errors import JaxlmError
-from jaxlm.render.camera import Camera
+from jaxlm.rendering.camera import Camera
 
 
 @dataclass(frozen=True)
@@ -55,7 +55,7 @@ def trace_primary(vertices: np.ndarray, faces: np.ndarray, origins: np.ndarray,
 
     Chunks run on the tracer's thread pool (embreex releases the GIL while tracing).
     """
-    from jaxlm.bake.trace import CHUNK_RAYS, Tracer
+    from jaxlm.baker.trace import CHUNK_RAYS, Tracer
 
     tracer = Tracer(vertices, faces, threads=threads)
     starts = range(0, len(origins), CHUNK_RAYS)

@@ -16,7 +16,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxlm.merge import devices, grid
+from jaxlm.merging import devices, grid
 
 SUBSAMPLE = 1 << 16
 

@@ -14,9 +14,9 @@ from jaxlm.contracts.baked import Baked
 from jaxlm.contracts.channels import TEXTURES
 from jaxlm.contracts.files import OUTPUT_MARK, load_npz, save_npz
 from jaxlm.contracts.optimized import Optimized
-from jaxlm.merge.synthetic import lightmap_texels
-from jaxlm.optimize import LAYOUTS, identity_layout, optimize, round_up4
-from jaxlm.verify import check_remap, verify
+from jaxlm.merging.synthetic import lightmap_texels
+from jaxlm.pipeline import LAYOUTS, identity_layout, optimize, round_up4
+from jaxlm.verification import check_remap, verify
 
 
 def small_baked(n: int = 1200, seed: int = 0) -> dict:

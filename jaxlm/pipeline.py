@@ -3,7 +3,7 @@
 `optimize(baked)` runs in memory and returns a `jaxlm.contracts.optimized.Optimized`;
 `optimize_file` is the command: load, optimize, save. Stages (each timed in report.json
 "times_s"):
-1. merge: jaxlm.merge.merge (skipped for layout "identity");
+1. merge: jaxlm.merging.merge (skipped for layout "identity");
 2. blocks: which pixel of the new atlas holds each merged texel (jaxlm.blocks);
 3. encode: the ten textures with jaxlm.bc (BC6H UF16 for lighting; directions as jaxlm.bc
    chooses), decoded again with jaxlm.bc to measure the error;
@@ -37,7 +37,7 @@ from typing import Callable
 import numpy as np
 from tqdm.auto import tqdm
 
-import jaxlm.merge
+import jaxlm.merging
 from jaxlm import bc, blocks
 from jaxlm.contracts.arrays import fill_index
 from jaxlm.contracts.baked import Baked
@@ -47,7 +47,7 @@ from jaxlm.contracts.merged import Merged
 from jaxlm.contracts.files import check_output
 from jaxlm.contracts.optimized import KIND, Optimized
 from jaxlm.contracts.stages import Stages
-from jaxlm.merge import criterion
+from jaxlm.merging import criterion
 
 LAYOUTS = ("optimized", "sorted", "identity")
 REL_FLOOR = 1e-3
@@ -62,7 +62,7 @@ def check_options(eps: float, abs_tol: float, method: str, layout: str, seed: in
     """Validate the options (JaxlmError naming the bad one); returns (eps, abs_tol) as floats."""
     if layout not in LAYOUTS:
         raise JaxlmError(f"unknown layout {layout!r}; expected one of {', '.join(LAYOUTS)}")
-    return jaxlm.merge.check_options(method, eps, abs_tol, seed)
+    return jaxlm.merging.check_options(method, eps, abs_tol, seed)
 
 
 # --------------------------------------------------------------------------- layouts
@@ -116,7 +116,7 @@ def _merge(texels, *, layout, method, eps, abs_tol, seed, progress) -> Merged:
     """The merge stage; the identity layout merges nothing (one group per texel)."""
     if layout == "identity":
         return Merged(np.arange(len(texels), dtype=np.int32), texels, eps, abs_tol, {}, source="identity")
-    return jaxlm.merge.merge(texels, method=method, eps=eps, abs_tol=abs_tol, seed=seed, progress=progress)
+    return jaxlm.merging.merge(texels, method=method, eps=eps, abs_tol=abs_tol, seed=seed, progress=progress)
 
 
 def _blocks(merged: Merged, baked: Baked, layout, progress) -> tuple[np.ndarray, np.ndarray, tuple, dict]:

@@ -12,8 +12,8 @@ import pytest
 
 from jaxlm.cli import main
 from jaxlm.contracts.files import save_npz
-from jaxlm.merge import merge_file
-from jaxlm.merge.synthetic import lightmap_texels
+from jaxlm.merging import merge_file
+from jaxlm.merging.synthetic import lightmap_texels
 
 
 def free_port() -> int:

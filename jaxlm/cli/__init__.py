@@ -21,6 +21,7 @@ import os  # noqa: E402
 import sys  # noqa: E402
 
 from jaxlm.contracts.errors import JaxlmError  # noqa: E402
+from jaxlm.contracts.interrupts import committed  # noqa: E402
 
 # The pipeline order: scene -> bake -> merge -> optimize -> verify -> render -> report.
 SUBCOMMANDS = ("bake", "merge", "optimize", "verify", "render", "report")
@@ -99,7 +100,9 @@ def _run(args: argparse.Namespace) -> int:
 
 def _interrupted(command: str) -> int:
     """The message and exit code of a stopped run: 128 + the first stop signal."""
-    print(f"jaxlm {command}: interrupted; no output written", file=sys.stderr)
+    written = committed()
+    print(f"jaxlm {command}: interrupted; "
+          + (f"after writing {', '.join(written)}" if written else "no output written"), file=sys.stderr)
     return stops.exit_code()
 
 

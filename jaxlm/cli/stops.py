@@ -14,9 +14,8 @@ import os
 import signal
 import threading
 
-from jaxlm.contracts.interrupts import clear_interrupt, request_interrupt
+from jaxlm.contracts.interrupts import STOP_SIGNALS, clear_interrupt, forget_commits, request_interrupt
 
-STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 received: list[int] = []   # the stop signals of this run, in order
 REDELIVER_S = 0.05
 _armed = False             # False while jaxlm loads: a signal is recorded, main ends the run
@@ -60,6 +59,7 @@ def begin() -> bool:
     if _armed:
         received.clear()
         clear_interrupt()
+    forget_commits()
     _armed = True
     install()
     return bool(received)

@@ -21,7 +21,7 @@ from typing import Iterator, Mapping
 import numpy as np
 
 from jaxlm.contracts.errors import JaxlmError
-from jaxlm.contracts.interrupts import check_not_interrupted
+from jaxlm.contracts.interrupts import commit
 
 _UMASK = os.umask(0)
 os.umask(_UMASK)
@@ -173,8 +173,8 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     tmp.chmod(0o666 & ~_UMASK)  # mkstemp makes 0600; outputs get the usual permissions
     try:
         yield tmp
-        check_not_interrupted()
-        os.replace(tmp, path)
+        with commit(path):
+            os.replace(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)
 
@@ -197,14 +197,14 @@ def atomic_dir(path: str | os.PathLike, kind: str) -> Iterator[Path]:
         (tmp / OUTPUT_MARK).write_text(json.dumps({"kind": kind, "files": files}) + "\n")
         if path.is_dir():
             _keep_foreign(path, tmp)
-        check_not_interrupted()
-        if not path.exists():
-            os.rename(tmp, path)
-        elif not _exchange(tmp, path):   # no atomic swap here: two renames
-            old = path.with_name(f"{_temp_name(path)}old.tmp")
-            os.rename(path, old)
-            os.rename(tmp, path)
-            _remove(old)
+        with commit(path):
+            if not path.exists():
+                os.rename(tmp, path)
+            elif not _exchange(tmp, path):   # no atomic swap here: two renames
+                old = path.with_name(f"{_temp_name(path)}old.tmp")
+                os.rename(path, old)
+                os.rename(tmp, path)
+                _remove(old)
     finally:
         _remove(tmp)        # after a swap, the old folder
 

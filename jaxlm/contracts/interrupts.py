@@ -6,9 +6,14 @@ in the first moments of a run, before the scientific stack has loaded.
 
 from __future__ import annotations
 
+import contextlib
+import signal
 import threading
+from typing import Iterator
 
 _requested = threading.Event()
+_committed: list[str] = []      # outputs renamed into place during this run
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
 
 def request_interrupt() -> None:
@@ -20,6 +25,33 @@ def request_interrupt() -> None:
 def clear_interrupt() -> None:
     """Forget an earlier stop request (a new run starts)."""
     _requested.clear()
+
+
+def forget_commits() -> None:
+    """Forget the outputs committed so far (a new run starts)."""
+    _committed.clear()
+
+
+def committed() -> list[str]:
+    """The outputs committed so far in this run (what an interrupt did not prevent)."""
+    return list(_committed)
+
+
+@contextlib.contextmanager
+def commit(path) -> Iterator[None]:
+    """The body renames `path` into place: unless a stop was requested, run it with the stop
+    signals held back (delivered right after), and record `path` as committed, so an
+    interrupt is either before the output exists or reported as after it."""
+    check_not_interrupted()
+    main = threading.current_thread() is threading.main_thread()
+    if main:
+        old = signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
+    try:
+        yield
+        _committed.append(str(path))
+    finally:
+        if main:
+            signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
 def check_not_interrupted() -> None:

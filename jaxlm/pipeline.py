@@ -7,8 +7,8 @@
 2. blocks: which pixel of the new atlas holds each merged texel (jaxlm.blocks);
 3. encode: the ten textures with jaxlm.bc (BC6H UF16 for lighting; directions as jaxlm.bc
    chooses), decoded again with jaxlm.bc to measure the error;
-4. write (Optimized.save): OUT/{hq,lq}_{dir,dom,b0,b1,b2}.dds, optimized.npz, report.json,
-   atomically.
+4. write (Optimized.save): OUT/{hq,lq}_{dir,dom,b0,b1,b2}.dds, indirection.dds (every
+   layout but identity), optimized.npz, report.json, atomically.
 
 Layouts:
 - "optimized": merged texels in blocks chosen by jaxlm.blocks.assign (surrogate-optimized);
@@ -24,9 +24,13 @@ input texel compared with the decoded texture at its remap_xy:
   x * 0.5 + 0.5 (negative lighting counts as 0: UF16 cannot hold it);
 - max_rel_err: max |d - x| / max(|x|, REL_FLOOR) (below REL_FLOOR errors count as absolute);
 - max_abs_err: max |d - x|.
-Bytes: raw_float32 = N * 30 * 4 (the baked texels); identity_bc = the BC payload of the
-identity layout (one byte per texel of the rounded baked atlas per texture); bc = this
-layout's BC payload; dds_files = the written files with headers.
+Bytes (report.json "bytes", `residency_bytes`): what a game keeps resident. raw_float32 =
+N * 30 * 4 (the baked texels); bc = this layout's BC payload (ten maps); indirection = 4 bytes
+per original atlas texel (R16G16_UINT), 0 for identity; total_both / total_one = payload of
+ten maps (hq and lq resident) / of five (one config resident) plus the indirection;
+identity_both / identity_one the same for the identity layout (one byte per texel of the
+rounded baked atlas per map, no indirection); total_vs_identity_both / _one their ratios (the
+headline); bc_vs_identity the payload-only ratio; dds_files = the written files with headers.
 """
 
 from __future__ import annotations
@@ -41,11 +45,12 @@ import jaxlm.merging
 from jaxlm import bc, blocks
 from jaxlm.contracts.arrays import fill_index
 from jaxlm.contracts.baked import Baked
-from jaxlm.contracts.channels import LIGHTING, N_CHANNELS, TEXTURES, is_direction, texture_columns
+from jaxlm.contracts.channels import CONFIGS, LIGHTING, N_CHANNELS, TEXTURES, is_direction, texture_columns
+from jaxlm.contracts.dds import INDIRECTION_TEXEL_BYTES
 from jaxlm.contracts.errors import JaxlmError
 from jaxlm.contracts.merged import Merged
 from jaxlm.contracts.files import check_output
-from jaxlm.contracts.optimized import KIND, Optimized
+from jaxlm.contracts.optimized import IDENTITY, KIND, Optimized, build_indirection
 from jaxlm.contracts.stages import Stages
 from jaxlm.merging import criterion
 
@@ -109,6 +114,29 @@ def summarize(textures: dict) -> dict:
     """Means over the eight lighting maps of per-texture errors."""
     return {"mean_rmsle_lighting": float(np.mean([textures[t]["rmsle"] for t in LIGHTING])),
             "max_rel_err_lighting": float(max(textures[t]["max_rel_err"] for t in LIGHTING))}
+
+
+# --------------------------------------------------------------------------- bytes
+def residency_bytes(texture_bytes: dict[str, int], indirection: int, identity_texture: int) -> dict:
+    """Resident bytes (module doc): texture_bytes TEXTURES name -> BC payload bytes,
+    indirection: the indirection's bytes (0 for none), identity_texture: one identity-layout
+    map's payload. Returns the report.json "bytes" entries besides raw_float32 and dds_files."""
+    bc_total = sum(texture_bytes.values())
+    one = max(sum(b for t, b in texture_bytes.items() if t.startswith(f"{c}_")) for c in CONFIGS)
+    identity_both, identity_one = len(TEXTURES) * identity_texture, len(TEXTURES) // len(CONFIGS) * identity_texture
+    return {"bc": bc_total, "indirection": indirection,
+            "total_both": bc_total + indirection, "total_one": one + indirection,
+            "identity_both": identity_both, "identity_one": identity_one,
+            "total_vs_identity_both": (bc_total + indirection) / identity_both,
+            "total_vs_identity_one": (one + indirection) / identity_one,
+            "bc_vs_identity": bc_total / identity_both}
+
+
+def bytes_summary(sizes: dict) -> str:
+    """One line of a report.json "bytes" dict: totals for both residency cases against identity."""
+    return (f"{sizes['total_both']} bytes with hq+lq resident ({sizes['total_vs_identity_both']:.1%} of identity), "
+            f"{sizes['total_one']} with one config ({sizes['total_vs_identity_one']:.1%}); "
+            f"BC payload {sizes['bc']} + indirection {sizes['indirection']}")
 
 
 # --------------------------------------------------------------------------- the pipeline
@@ -175,21 +203,23 @@ def optimize(baked: Baked, *, eps: float = criterion.DEFAULT_EPS, abs_tol: float
         stages.say(f"encode {name}: format {enc.dxgi_format}, rmsle={textures[name]['rmsle']:.5f}")
 
     id_w, id_h = round_up4(baked.atlas_size)
-    bc_bytes = sum(t["bytes"] for t in textures.values())
+    indirection = None if layout == IDENTITY else build_indirection(remap_xy, baked.texel_xy, baked.atlas_size)
+    ind_bytes = 0 if indirection is None else indirection[..., 0].size * INDIRECTION_TEXEL_BYTES
+    sizes = residency_bytes({t: v["bytes"] for t, v in textures.items()}, ind_bytes, id_w * id_h)
     stages.seconds["total"] = stages.total()
     report = {
         "baked": baked.source, "layout": layout, "method": method if layout != "identity" else None,
         "seed": seed, "eps": eps, "abs_tol": abs_tol,
         "N": n, "M": m, "reduction": 1 - m / n,
         "atlas_size": [w, h], "baked_atlas_size": [int(s) for s in baked.atlas_size],
-        "bytes": {"raw_float32": n * N_CHANNELS * 4, "identity_bc": len(TEXTURES) * id_w * id_h,
-                  "bc": bc_bytes, "bc_vs_identity": bc_bytes / (len(TEXTURES) * id_w * id_h)},
+        "bytes": {"raw_float32": n * N_CHANNELS * 4, **sizes},
         **summarize(textures), "textures": textures, "times_s": stages.seconds,
         "merge": merged.stats, "blocks": block_stats,
     }
-    stages.say(f"{bc_bytes} BC bytes ({report['bytes']['bc_vs_identity']:.1%} of identity), mean lighting "
-               f"RMSLE {report['mean_rmsle_lighting']:.5f}, total {stages.seconds['total']:.1f} s")
-    return Optimized(merged, remap_xy, np.array([w, h], np.int32), encoded, report, source="jaxlm optimize")
+    stages.say(f"{bytes_summary(sizes)}, mean lighting RMSLE {report['mean_rmsle_lighting']:.5f}, "
+               f"total {stages.seconds['total']:.1f} s")
+    return Optimized(merged, remap_xy, np.array([w, h], np.int32), encoded, report, source="jaxlm optimize",
+                     indirection=indirection)
 
 
 def optimize_file(baked_path: str | os.PathLike, out_dir: str | os.PathLike, *, force: bool = False,

@@ -1,6 +1,8 @@
 """One self-contained HTML page about a `jaxlm optimize` output (the study's statistic.html).
 
-The page shows report.json's numbers as tables, histograms (matplotlib, Agg, no pyplot
+The page leads with the resident bytes (payload plus indirection, with hq and lq resident and
+with one config, against the identity layout), then shows report.json's numbers as tables,
+histograms (matplotlib, Agg, no pyplot
 state) of the merge groups and of the per-texel error after decoding, and the before/after
 and diff renders. Images are embedded as base64 PNG: the page needs no other file.
 """
@@ -21,6 +23,7 @@ from jaxlm.contracts.channels import LIGHTING, texture_columns
 from jaxlm.contracts.errors import JaxlmError
 from jaxlm.contracts.files import atomic_path
 from jaxlm.contracts.optimized import Optimized
+from jaxlm.pipeline import bytes_summary
 from jaxlm.rendering import Camera, changed_mask, png_bytes, render_all, shade
 from jaxlm.rendering.compare import lighting_map
 from jaxlm.studies.view_error import log_difference
@@ -186,7 +189,12 @@ def build_report(optimized: Optimized, baked: Baked | None = None, *,
     texels and mesh) are left out and the page says so."""
     if not diff_tol >= 0:
         raise JaxlmError(f"diff tolerance {diff_tol} must be >= 0")
-    sections = [f"<h2>Numbers (report.json)</h2>{json_tables(optimized.report)}",
+    if baked is not None:
+        optimized.check_baked(baked)   # before any work: an output of another bake is one error
+    sizes = optimized.report.get("bytes")
+    headline = (f"<p><b>Resident bytes:</b> {html.escape(bytes_summary(sizes))}.</p>"
+                if isinstance(sizes, dict) and "total_vs_identity_one" in sizes else "")
+    sections = [f"<h2>Numbers (report.json)</h2>{headline}{json_tables(optimized.report)}",
                 "<h2>Histograms</h2>",
                 _figure(group_size_histogram(optimized.group), "Group sizes of the merge: "
                         "texels per group size (a texel alone is a group of 1).")]
@@ -194,7 +202,6 @@ def build_report(optimized: Optimized, baked: Baked | None = None, *,
         sections.append("<p><b>No baked.npz given</b> (report.json records none and --baked was "
                         "not passed): the error histogram and the renders are left out.</p>")
     else:
-        optimized.merged.validate(n_texels=len(baked))
         sections.append(_figure(error_histogram(decoded_errors(baked, optimized)),
                                 "Per-texel error of each decoded lighting texture against the "
                                 "original texels, in log2(x+1) (the RMSLE space)."))

@@ -7,8 +7,11 @@ Checks, each failure one line in the returned list:
   distinct pixels (group -> pixel is injective);
 - the DDS files: present, decoded by imagecodecs.dds_decode (bcdec, not jaxlm's decoder),
   atlas-sized, DX10 format 95 for lighting and 96 or 98 for directions;
+- indirection.dds (every layout but identity): R16G16_UINT of the baked atlas size, equal to
+  the indirection rebuilt from remap_xy and the baked texel_xy; a missing one, or one of
+  another size, is a JaxlmError (the output cannot be sampled at all);
 - the errors: recomputed from those decodes against the baked texels (jaxlm.pipeline's
-  definitions) and compared with report.json, as are N, M, formats and byte counts.
+  definitions) and compared with report.json, as are N, M, formats and byte counts (payload, indirection, resident totals).
 """
 
 from __future__ import annotations
@@ -24,8 +27,9 @@ from jaxlm.contracts.channels import N_CHANNELS, TEXTURES, is_direction, texture
 from jaxlm.contracts.dds import DIRECTION_FORMATS, HEADER_BYTES, LIGHTING_FORMATS, decode_dds, dds_format
 from jaxlm.contracts.errors import JaxlmError
 from jaxlm.contracts.files import load_npz
+from jaxlm.contracts.optimized import INDIRECTION, build_indirection, load_indirection
 from jaxlm.merging import criterion
-from jaxlm.pipeline import summarize, texture_errors
+from jaxlm.pipeline import residency_bytes, round_up4, summarize, texture_errors
 
 RTOL = 1e-4  # report.json vs recomputed errors: same definitions, only summation order differs
 
@@ -60,9 +64,36 @@ def check_remap(group: np.ndarray, remap_xy: np.ndarray, n_groups: int, size) ->
     return problems
 
 
+def read_indirection_for(out: Path, layout, baked: Baked) -> np.ndarray | None:
+    """OUT/indirection.dds as uint16 (H, W, 2), None for an identity layout without one.
+    JaxlmError when it is missing (another layout), unreadable, or not the baked atlas's size."""
+    indirection = load_indirection(out, layout)
+    w, h = (int(s) for s in baked.atlas_size)
+    if indirection is not None and indirection.shape[:2] != (h, w):
+        raise JaxlmError(f"{out / INDIRECTION}: {indirection.shape[1]}x{indirection.shape[0]}, "
+                         f"the baked atlas is {w}x{h}")
+    return indirection
+
+
+def check_indirection(indirection: np.ndarray | None, baked: Baked, remap_xy: np.ndarray, size) -> list[str]:
+    """Problems of an indirection (uint16 (H, W, 2) or None) against the one rebuilt from
+    remap_xy and the baked texel_xy: inside the packed atlas `size`, equal pixel by pixel."""
+    if indirection is None:
+        return []
+    if (indirection[..., 0] >= size[0]).any() or (indirection[..., 1] >= size[1]).any():
+        return [f"{INDIRECTION}: points outside the {size[0]}x{size[1]} packed atlas"]
+    wrong = (indirection != build_indirection(remap_xy, baked.texel_xy, baked.atlas_size)).any(axis=2)
+    if wrong.any():
+        y, x = np.argwhere(wrong)[0]
+        return [f"{INDIRECTION}: {int(wrong.sum())} pixels differ from the indirection of remap_xy "
+                f"(first at x={x}, y={y})"]
+    return []
+
+
 def verify(baked: Baked | str | os.PathLike, out_dir: str | os.PathLike) -> list[str]:
     """All problems found in OUT (empty when it is valid) against a Baked or a baked.npz path.
-    JaxlmError when the baked data is unreadable or invalid."""
+    JaxlmError when the baked data is unreadable or invalid, or when OUT lacks the indirection
+    its layout needs or holds one of another size than the baked atlas."""
     baked = baked if isinstance(baked, Baked) else Baked.load(baked)
     texels = baked.texels
     n = len(texels)
@@ -79,6 +110,7 @@ def verify(baked: Baked | str | os.PathLike, out_dir: str | os.PathLike) -> list
         return [f"{out / 'report.json'}: unreadable ({e})"]
     if not isinstance(report, dict):
         return [f"{out / 'report.json'}: expected a JSON object"]
+    indirection = read_indirection_for(out, report.get("layout"), baked)
     group, merged, remap_xy, size = opt["group"], opt["merged"], opt["remap_xy"], opt["atlas_size"]
     problems = []
     if not np.issubdtype(group.dtype, np.integer) or not np.issubdtype(remap_xy.dtype, np.integer):
@@ -98,11 +130,14 @@ def verify(baked: Baked | str | os.PathLike, out_dir: str | os.PathLike) -> list
     remap_problems = check_remap(group, remap_xy, len(merged), size)
     if remap_problems:  # the texture checks read through the remap
         return problems + remap_problems
-    return problems + _check_textures(out, report, texels, remap_xy, size)
+    problems += check_indirection(indirection, baked, remap_xy, size)
+    return problems + _check_textures(out, report, texels, remap_xy, size, indirection, baked.atlas_size)
 
 
-def _check_textures(out: Path, report: dict, texels: np.ndarray, remap_xy: np.ndarray, size) -> list[str]:
-    """Decode every DDS with imagecodecs and compare formats, bytes and errors with report.json."""
+def _check_textures(out: Path, report: dict, texels: np.ndarray, remap_xy: np.ndarray, size,
+                    indirection: np.ndarray | None, baked_size) -> list[str]:
+    """Decode every DDS with imagecodecs and compare formats, bytes (with the indirection's and
+    the resident totals) and errors with report.json."""
     problems, found = [], {}
     reported = _object(report.get("textures"))
     w, h = (int(s) for s in size)
@@ -142,9 +177,13 @@ def _check_textures(out: Path, report: dict, texels: np.ndarray, remap_xy: np.nd
         for key, value in summarize(found).items():
             if not _close(value, report.get(key)):
                 problems.append(f"report.json: {key} is {report.get(key)}, recomputed {value:.6g}")
-        total = sum(_object(reported.get(t)).get("bytes", 0) for t in TEXTURES)
-        reported_bc = _object(report.get("bytes")).get("bc")
-        if reported_bc != total:
-            problems.append(f"report.json: bytes.bc {reported_bc} != sum of textures {total}")
+        id_w, id_h = round_up4(baked_size)
+        ind_bytes = 0 if indirection is None else (out / INDIRECTION).stat().st_size - HEADER_BYTES
+        sizes = residency_bytes({t: _object(reported.get(t)).get("bytes", 0) for t in TEXTURES}, ind_bytes,
+                                id_w * id_h)
+        reported_bytes = _object(report.get("bytes"))
+        for key, value in sizes.items():
+            if not _close(value, reported_bytes.get(key)):
+                problems.append(f"report.json: bytes.{key} is {reported_bytes.get(key)}, the files give {value}")
     return problems
 

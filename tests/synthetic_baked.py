@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from jaxlm.contracts.arrays import fill_index
 from jaxlm.contracts.channels import CHANNELS, CONFIGS, MAPS
 from jaxlm.contracts.files import save_npz, write_json
 
@@ -112,7 +113,8 @@ def constant_block(rgb) -> tuple[bytes, np.ndarray]:
 
 
 def dds_bytes(width: int, height: int, blocks: bytes, dxgi_format: int = 95) -> bytes:
-    """A DDS file with the DX10 header around BC blocks (one mip, 2D)."""
+    """A DDS file with the DX10 header around BC blocks or R16G16_UINT pixels (35) (one mip,
+    2D; the linear-size field holds the payload's size)."""
     header = struct.pack("<7I44x", 124, 0x1 | 0x2 | 0x4 | 0x1000 | 0x80000, height, width,
                          len(blocks), 0, 1)
     pixel_format = struct.pack("<2I4s20x", 32, 0x4, b"DX10")
@@ -122,7 +124,8 @@ def dds_bytes(width: int, height: int, blocks: bytes, dxgi_format: int = 95) -> 
 
 
 def write_optimized(out: Path, baked: dict, group: np.ndarray) -> dict[str, np.ndarray]:
-    """Write a whole OUT folder for `group` (int (N,)): optimized.npz, the ten DDS files and
+    """Write a whole OUT folder for `group` (int (N,)): optimized.npz, the ten DDS files, the
+    indirection (each baked pixel -> its texel's block, padding -> the nearest texel's) and
     an empty report.json.
 
     Each group's mean goes to its own 4×4 block of constant BC6H blocks (a row of blocks);
@@ -144,6 +147,9 @@ def write_optimized(out: Path, baked: dict, group: np.ndarray) -> dict[str, np.n
             (out / f"{config}_{key}.dds").write_bytes(dds_bytes(width, height, b"".join(blocks)))
             if key != "dir":
                 decoded[f"{config}_{key}"] = np.array(values)[group]
+    indirection = remap_xy[fill_index(baked["texel_xy"], baked["atlas_size"])].astype("<u2")
+    (out / "indirection.dds").write_bytes(dds_bytes(int(baked["atlas_size"][0]), int(baked["atlas_size"][1]),
+                                                    indirection.tobytes(), dxgi_format=35))
     save_npz(out / "optimized.npz", {"group": group.astype(np.int32), "merged": merged,
                                      "remap_xy": remap_xy, "atlas_size": np.array([width, height], np.int32),
                                      "eps": np.float32(0.01), "abs_tol": np.float32(0.0)})

@@ -50,7 +50,9 @@ def outputs(baked_file, tmp_path_factory):
 @pytest.mark.parametrize("layout", LAYOUTS)
 def test_outputs_are_complete_and_verify(outputs, baked_file, layout):
     out = outputs[layout]
-    assert sorted(p.name for p in out.iterdir()) == sorted([f"{t}.dds" for t in TEXTURES] + ["optimized.npz", "report.json", OUTPUT_MARK])
+    indirection = [] if layout == "identity" else ["indirection.dds"]
+    assert sorted(p.name for p in out.iterdir()) == sorted([f"{t}.dds" for t in TEXTURES] + indirection
+                                                           + ["optimized.npz", "report.json", OUTPUT_MARK])
     baked = load_npz(baked_file, {"texels": (None, 30)})
     opt = load_npz(out / "optimized.npz", {"group": (None,), "merged": (None, 30), "remap_xy": (None, 2),
                                             "atlas_size": (2,), "eps": (), "abs_tol": ()})
@@ -203,11 +205,12 @@ def test_library_optimizes_in_memory_and_saves_what_the_cli_writes(outputs, bake
     optimized = optimize(Baked.load(baked_file), progress=False)
     assert list(tmp_path.iterdir()) == []
     optimized.save(tmp_path / "out")
-    for name in [f"{t}.dds" for t in TEXTURES] + ["optimized.npz"]:
+    for name in [f"{t}.dds" for t in TEXTURES] + ["indirection.dds", "optimized.npz"]:
         assert (tmp_path / "out" / name).read_bytes() == (outputs["optimized"] / name).read_bytes(), name
     loaded = Optimized.load(tmp_path / "out")
     np.testing.assert_array_equal(loaded.remap_xy, optimized.remap_xy)
     np.testing.assert_array_equal(loaded.textures["hq_b0"].data, optimized.textures["hq_b0"].data)
+    np.testing.assert_array_equal(loaded.indirection, optimized.indirection)
     assert loaded.report["bytes"]["bc"] == optimized.report["bytes"]["bc"]
 
 
@@ -227,3 +230,53 @@ def test_our_decoder_agrees_with_imagecodecs_on_output(outputs):
     ours = decode_texture(EncodedTexture(np.frombuffer(data[148:], np.uint8), 95, w, h, "lighting"))
     theirs = imagecodecs.dds_decode(data)[..., :3].astype(np.float32)
     np.testing.assert_array_equal(ours, theirs)
+
+
+# ----------------------------------------------------------------------------- the indirection
+@pytest.mark.parametrize("layout", ["optimized", "sorted"])
+def test_indirection_sends_every_baked_pixel_to_its_texel(outputs, layout):
+    """OUT/indirection.dds read by hand: DX10, R16G16_UINT (35), the baked atlas size; every
+    texel's pixel holds its remap_xy, every padding pixel that of a nearest covered pixel."""
+    import struct
+
+    baked = small_baked()
+    w, h = (int(s) for s in baked["atlas_size"])
+    data = (outputs[layout] / "indirection.dds").read_bytes()
+    assert data[:4] == b"DDS " and data[84:88] == b"DX10" and struct.unpack_from("<I", data, 128)[0] == 35
+    assert struct.unpack_from("<2I", data, 12) == (h, w) and len(data) == 148 + 4 * w * h
+    ind = np.frombuffer(data, "<u2", offset=148).reshape(h, w, 2)
+    remap = load_npz(outputs[layout] / "optimized.npz", {"remap_xy": (None, 2)})["remap_xy"]
+    xy = baked["texel_xy"]
+    np.testing.assert_array_equal(ind[xy[:, 1], xy[:, 0]], remap)
+    covered = np.zeros((h, w), bool)
+    covered[xy[:, 1], xy[:, 0]] = True
+    cy, cx = np.nonzero(covered)
+    for y, x in np.argwhere(~covered):
+        d2 = (cx - x) ** 2 + (cy - y) ** 2
+        nearest = d2 == d2.min()
+        assert any((ind[y, x] == ind[cy[nearest], cx[nearest]]).all(axis=1)), (x, y)
+
+
+@pytest.mark.parametrize("layout", LAYOUTS)
+def test_bytes_count_the_indirection_in_both_residency_cases(outputs, layout):
+    report = json.loads((outputs[layout] / "report.json").read_text())
+    b = report["bytes"]
+    w, h = small_baked()["atlas_size"]
+    iw, ih = round_up4((w, h))
+    ind = 0 if layout == "identity" else 4 * w * h
+    assert b["indirection"] == ind
+    assert b["total_both"] == b["bc"] + ind and b["total_one"] == b["bc"] // 2 + ind
+    assert b["identity_both"] == 10 * iw * ih and b["identity_one"] == 5 * iw * ih
+    assert b["total_vs_identity_one"] == pytest.approx(b["total_one"] / b["identity_one"])
+    assert b["total_vs_identity_both"] == pytest.approx(b["total_both"] / b["identity_both"])
+    if layout == "identity":
+        assert b["total_vs_identity_both"] == b["total_vs_identity_one"] == 1.0
+    files = [f"{t}.dds" for t in TEXTURES] + ([] if layout == "identity" else ["indirection.dds"])
+    assert b["dds_files"] == sum((outputs[layout] / f).stat().st_size for f in files)
+
+
+def test_cli_summary_names_both_residency_cases(baked_file, tmp_path, capsys):
+    assert main(["optimize", str(baked_file), "-o", str(tmp_path / "out")]) == 0
+    last = capsys.readouterr().out.strip().splitlines()[-1]
+    assert last.startswith(f"jaxlm optimize: wrote {tmp_path / 'out'}: ")
+    assert "hq+lq resident" in last and "with one config" in last and "indirection" in last

@@ -334,3 +334,110 @@ def test_lamp_faces_show_as_emitters_in_the_configs_they_light(arrays, baked):
     np.testing.assert_array_equal(hq[~on_lamp], plain[~on_lamp])
     np.testing.assert_array_equal(R.view_lighting(view, lamp, lamp.texels, "lq"),
                                   R.view_lighting(view, baked, baked.texels, "lq"))
+
+
+# ----------------------------------------------------------------------------- the runtime sampler
+def _shader_bilinear(image: np.ndarray, indirection: np.ndarray, u: float, v: float) -> np.ndarray:
+    """lightmap.glsl's jaxlmSample for one UV, a line per statement, scalar float32: image
+    (H', W', C) the packed maps, indirection (H, W, 2) uint16."""
+    h, w = indirection.shape[:2]
+    px, py = np.float32(u) * np.float32(w) - np.float32(0.5), np.float32(v) * np.float32(h) - np.float32(0.5)
+    bx, by = np.floor(px), np.floor(py)
+    fx, fy = px - bx, py - by
+    total = np.zeros(image.shape[2], np.float32)
+    for dy, dx, weight in ((0, 0, (1 - fx) * (1 - fy)), (0, 1, fx * (1 - fy)), (1, 0, (1 - fx) * fy), (1, 1, fx * fy)):
+        x = min(max(int(bx) + dx, 0), w - 1)
+        y = min(max(int(by) + dy, 0), h - 1)
+        packed = indirection[y, x]
+        total += np.float32(weight) * image[packed[1], packed[0]]
+    return total
+
+
+def test_reference_sampler_agrees_with_the_shader_tap_by_tap():
+    """A synthetic tiny atlas: 5x3 original pixels, a shuffled 8x4 packed image."""
+    rng = np.random.default_rng(1)
+    image = rng.random((4, 8, 3)).astype(np.float32)
+    indirection = np.stack([rng.integers(0, 8, (3, 5)), rng.integers(0, 4, (3, 5))], axis=-1).astype(np.uint16)
+    uv = np.concatenate([rng.random((200, 2)), [[0, 0], [1, 1], [0.5 / 5, 0.5 / 3], [1, 0]]]).astype(np.float32)
+    lookup = lambda x, y: image[indirection[y, x, 1], indirection[y, x, 0]][..., None, :]
+    got = R.sampling.sample(lookup, uv, (5, 3), (5, 3), "bilinear")[:, 0]
+    want = np.array([_shader_bilinear(image, indirection, u, v) for u, v in uv])
+    np.testing.assert_allclose(got, want, rtol=1e-6, atol=1e-7)
+    # At a pixel centre, the four weights put all of it on that pixel.
+    centre = R.sampling.sample(lookup, np.array([[2.5 / 5, 1.5 / 3]], np.float32), (5, 3), (5, 3))[0, 0]
+    np.testing.assert_allclose(centre, image[indirection[1, 2, 1], indirection[1, 2, 0]], rtol=1e-6)
+    nearest = R.sampling.sample(lookup, uv, (5, 3), (5, 3), "nearest")[:, 0]
+    x, y = np.minimum((uv * [5, 3]).astype(int), [4, 2]).T
+    np.testing.assert_array_equal(nearest, image[indirection[y, x, 1], indirection[y, x, 0]])
+    with pytest.raises(JaxlmError, match="filter 'cubic'"):
+        R.filter_taps(uv, (5, 3), (5, 3), "cubic")
+
+
+def test_bilinear_of_the_optimized_output_reads_each_texel_at_its_centre(arrays, baked, optimized):
+    _, data, _, decoded = optimized
+    # float32 UVs put a centre within ~1e-5 of a texel of it: a neighbour weighs at most that.
+    uv = ((baked.texel_xy + 0.5) / baked.atlas_size).astype(np.float32)
+    values = R.sample_optimized(data, baked, uv, "hq", ("b0", "b1", "b2"))
+    for k in range(3):
+        np.testing.assert_allclose(values[:, k], decoded[f"hq_b{k}"], rtol=1e-4, atol=1e-5)
+    original = R.sample_baked(baked, uv, "hq", ("b0",))[:, 0]
+    np.testing.assert_allclose(original, baked.texels[:, 6:9], rtol=1e-4, atol=1e-5)
+
+
+@pytest.fixture(scope="module")
+def identity_output(baked):
+    from jaxlm.pipeline import optimize
+
+    return optimize(baked, layout="identity", progress=False)
+
+
+def test_bilinear_of_the_identity_output_is_hardware_bilinear_of_its_maps(baked, identity_output):
+    """The identity layout through a trivial indirection, sampled by hand, equals hardware
+    bilinear (clamp to edge) of its decoded maps (the box atlas is a multiple of 4 wide)
+    wherever the four taps are texels: a padding pixel of the identity maps holds its own
+    BC encoding of the nearest texel, the indirection that texel's decoded value."""
+    from jaxlm.contracts.optimized import build_indirection
+
+    assert identity_output.indirection is None
+    assert tuple(identity_output.atlas_size) == tuple(baked.atlas_size)
+    through = dataclasses.replace(identity_output, report={"layout": "sorted"},
+                                  indirection=build_indirection(baked.texel_xy, baked.texel_xy, baked.atlas_size))
+    uv = np.random.default_rng(2).random((3000, 2)).astype(np.float32)
+    covered = np.zeros(tuple(baked.atlas_size[::-1]), bool)
+    covered[baked.texel_xy[:, 1], baked.texel_xy[:, 0]] = True
+    x, y, _ = R.filter_taps(uv, baked.atlas_size, baked.atlas_size)
+    uv = uv[covered[y, x].all(axis=1)]
+    assert len(uv) > 1500
+    hardware = R.sample_optimized(identity_output, baked, uv, "lq", ("b0", "b2", "dom"))
+    np.testing.assert_array_equal(R.sample_optimized(through, baked, uv, "lq", ("b0", "b2", "dom")), hardware)
+    # Hardware bilinear written out: the four texels of the decoded map (each pixel its own
+    # packed pixel), clamped to its edge.
+    image = identity_output.decode("lq_b2")
+    itself = np.stack(np.meshgrid(np.arange(image.shape[1]), np.arange(image.shape[0])), axis=-1).astype(np.uint16)
+    want = np.array([_shader_bilinear(image, itself, u, v) for u, v in uv[:200]])
+    np.testing.assert_allclose(hardware[:200, 1], want, rtol=1e-6, atol=1e-7)
+
+
+def test_render_filters(baked, optimized):
+    _, data, _, _ = optimized
+    bilinear = R.render(baked, optimized=data, camera=CORNELL, size=SIZE)
+    nearest = R.render(baked, optimized=data, camera=CORNELL, size=SIZE, filter="nearest")
+    assert (bilinear != nearest).any()
+    np.testing.assert_array_equal(bilinear, R.render(baked, optimized=data, camera=CORNELL, size=SIZE,
+                                                     filter="bilinear"))
+    with pytest.raises(JaxlmError, match="filter"):
+        R.render(baked, camera=CORNELL, size=SIZE, filter="trilinear")
+
+
+def test_an_output_without_its_indirection_or_of_another_atlas_is_one_clear_error(arrays, baked, optimized, tmp_path):
+    out, data, _, _ = optimized
+    broken = tmp_path / "broken"
+    broken.mkdir()
+    for f in out.iterdir():
+        if f.name != "indirection.dds":
+            (broken / f.name).write_bytes(f.read_bytes())
+    with pytest.raises(JaxlmError, match="indirection.dds: unreadable"):
+        Optimized.load(broken)
+    wrong = dataclasses.replace(data, indirection=data.indirection[:-4])
+    with pytest.raises(JaxlmError, match="indirection.dds is 84x52, the baked atlas .* is 84x56"):
+        R.render(baked, optimized=wrong, camera=CORNELL, size=SIZE)

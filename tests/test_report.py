@@ -122,10 +122,32 @@ def test_bad_input_is_one_clear_error_and_writes_nothing(arrays, out, tmp_path):
     save_npz(tmp_path / "small.npz", small)
     with pytest.raises(JaxlmError, match="'group' has .* rows, the texels 10"):
         REP.write_report(out_dir, html_path, tmp_path / "small.npz", **OPTIONS)
+    # A baked atlas of another size than the indirection's: the output is not this bake's.
+    wider = {**arrays, "atlas_size": arrays["atlas_size"] + np.array([4, 0], np.int32)}
+    save_npz(tmp_path / "wider.npz", wider)
+    with pytest.raises(JaxlmError, match="indirection.dds is 84x56, the baked atlas .* is 88x56"):
+        REP.write_report(out_dir, html_path, tmp_path / "wider.npz", **OPTIONS)
+    blob = (out_dir / "indirection.dds").read_bytes()
+    (out_dir / "indirection.dds").unlink()
+    with pytest.raises(JaxlmError, match="indirection.dds: unreadable"):
+        REP.write_report(out_dir, html_path, **OPTIONS)
+    (out_dir / "indirection.dds").write_bytes(blob)
     (out_dir / "report.json").write_text("{not json")
     with pytest.raises(JaxlmError, match="report.json: unreadable"):
         REP.write_report(out_dir, html_path, **OPTIONS)
     assert not html_path.exists()
+
+
+def test_page_leads_with_the_resident_bytes(tmp_path):
+    """A real (tiny) optimize output: the headline gives both residency cases against identity."""
+    from jaxlm.pipeline import optimize
+
+    baked = Baked.from_arrays(synthetic_baked(chart=8, pad=1))
+    optimized = optimize(baked, layout="sorted", progress=False)
+    page = REP.build_report(optimized, baked, **OPTIONS)
+    b = optimized.report["bytes"]
+    assert f"{b['total_both']} bytes with hq+lq resident ({b['total_vs_identity_both']:.1%} of identity)" in page
+    assert f"{b['total_one']} with one config ({b['total_vs_identity_one']:.1%})" in page
 
 
 def test_cli(out, tmp_path, monkeypatch):

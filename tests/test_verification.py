@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import shutil
+import struct
 
 import numpy as np
 import pytest
@@ -121,3 +122,38 @@ def test_wrong_baked_file(copy, tmp_path):
     other = tmp_path / "other.npz"
     save_npz(other, small_baked(640, seed=5))
     assert verify(other, out)
+
+
+def test_missing_or_misfit_indirection_is_one_clear_error(copy, capsys):
+    from jaxlm.contracts.errors import JaxlmError
+
+    baked, out = copy
+    blob = (out / "indirection.dds").read_bytes()
+    (out / "indirection.dds").unlink()
+    with pytest.raises(JaxlmError, match="indirection.dds: unreadable"):
+        verify(baked, out)
+    assert main(["verify", str(baked), str(out)]) == 2
+    assert "indirection.dds" in capsys.readouterr().err
+    # One row shorter: the header says so and the payload matches it.
+    height, width = struct.unpack_from("<2I", blob, 12)
+    (out / "indirection.dds").write_bytes(blob[:12] + struct.pack("<I", height - 1) + blob[16:148 + 4 * width * (height - 1)])
+    with pytest.raises(JaxlmError, match=f"{width}x{height - 1}, the baked atlas is {width}x{height}"):
+        verify(baked, out)
+
+
+def test_catches_an_indirection_that_points_elsewhere(copy):
+    baked, out = copy
+    blob = bytearray((out / "indirection.dds").read_bytes())
+    x, y = struct.unpack_from("<2H", blob, 148)
+    struct.pack_into("<2H", blob, 148, x ^ 1, y)
+    (out / "indirection.dds").write_bytes(bytes(blob))
+    problems = verify(baked, out)
+    assert len(problems) == 1 and "1 pixels differ from the indirection of remap_xy (first at x=0, y=0)" in problems[0]
+
+
+def test_catches_bytes_that_leave_out_the_indirection(copy):
+    baked, out = copy
+    report = json.loads((out / "report.json").read_text())
+    report["bytes"]["total_one"] -= report["bytes"]["indirection"]
+    (out / "report.json").write_text(json.dumps(report))
+    assert any("bytes.total_one" in p for p in verify(baked, out))

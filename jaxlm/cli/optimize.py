@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from jaxlm.cli.merge import METHOD_HELP, add_rule_options
 from jaxlm.merging import METHODS
-from jaxlm.pipeline import LAYOUTS, optimize_file
+from jaxlm.pipeline import LAYOUTS, bytes_summary, optimize_file
 
 
 def register(subparsers) -> None:
@@ -12,8 +12,9 @@ def register(subparsers) -> None:
         "optimize", help="merge texels, pack them into BC blocks and write DDS textures",
         description="Merge similar texels (jaxlm merge's rule), assign the merged texels to 4x4 "
                     "blocks minimizing the BC error, encode the ten textures and write "
-                    "OUT/{hq,lq}_{dir,dom,b0,b1,b2}.dds, OUT/optimized.npz and OUT/report.json "
-                    "(all or nothing).")
+                    "OUT/{hq,lq}_{dir,dom,b0,b1,b2}.dds, OUT/indirection.dds (the runtime's "
+                    "lookup, R16G16_UINT; not for --layout identity), OUT/optimized.npz and "
+                    "OUT/report.json (all or nothing).")
     p.add_argument("baked", help="baked.npz from `jaxlm bake`")
     p.add_argument("-o", "--out", required=True,
                    help="output folder, replaced atomically; it may be new, empty or an earlier "
@@ -31,6 +32,10 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
-    optimize_file(args.baked, args.out, eps=args.eps, abs_tol=args.abs_tol, method=args.method,
-                  layout=args.layout, seed=args.seed, progress=not args.quiet, force=args.force)
+    from jaxlm.cli import echo
+
+    optimized = optimize_file(args.baked, args.out, eps=args.eps, abs_tol=args.abs_tol, method=args.method,
+                              layout=args.layout, seed=args.seed, progress=not args.quiet, force=args.force)
+    if not args.quiet:
+        echo(f"jaxlm optimize: wrote {args.out}: {bytes_summary(optimized.report['bytes'])}")
     return 0

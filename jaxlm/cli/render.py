@@ -24,9 +24,11 @@ def parse_size(text: str) -> tuple[int, int]:
 def register(subparsers) -> None:
     parser = subparsers.add_parser(
         "render", help="render an 'only lighting' view of a baked scene to PNG",
-        description="Trace primary rays (Embree) against the baked mesh, read each hit's "
-                    "nearest lightmap texel and combine its RNM basis irradiances with the "
-                    "surface normal as Half-Life 2's shader does; tone-map to an 8-bit PNG.")
+        description="Trace primary rays (Embree) against the baked mesh, filter the lightmap at "
+                    "each hit's lightmap UV as the runtime shader does (jaxlm/runtime/"
+                    "lightmap.glsl: through OUT/indirection.dds for a packed layout) and combine "
+                    "the RNM basis irradiances as Half-Life 2's shader does; tone-map to an "
+                    "8-bit PNG.")
     parser.add_argument("baked", help="baked.npz from `jaxlm bake` (with its mesh)")
     parser.add_argument("-o", "--output", required=True, help="PNG file to write (atomically)")
     parser.add_argument("--optimized", metavar="OUT",
@@ -48,6 +50,9 @@ def register(subparsers) -> None:
                              "for cornell, else an automatic 3/4 view from above)")
     parser.add_argument("--config", choices=CONFIGS, default="hq",
                         help="light configuration to show (default: hq)")
+    parser.add_argument("--filter", choices=("bilinear", "nearest"), default="bilinear",
+                        help="lightmap filtering: bilinear (four taps, as a GPU samples) or the "
+                             "nearest texel (default: bilinear)")
     parser.add_argument("--size", default="512x512", help="image size WxH (default: 512x512)")
     parser.add_argument("--threads", type=int, default=None,
                         help="ray-tracing threads (default: all cores)")
@@ -68,7 +73,7 @@ def run(args: argparse.Namespace) -> int:
     optimized = Optimized.load(args.optimized) if args.optimized else None
     image = render(baked, optimized=optimized, camera=camera, diff=args.diff, size=size,
                    config=args.config, diff_mode=args.diff_mode, diff_tol=args.diff_tol,
-                   threads=args.threads)
+                   threads=args.threads, filter=args.filter)
     write_png(args.output, image)
     echo(f"wrote {args.output} ({size[0]}x{size[1]})")
     return 0

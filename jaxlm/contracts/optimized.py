@@ -1,7 +1,10 @@
 """`Optimized`: what `jaxlm optimize` makes, in memory and as the OUT/ folder.
 
 OUT/ holds {hq,lq}_{dir,dom,b0,b1,b2}.dds (DX10 header), optimized.npz (group, merged,
-remap_xy, atlas_size, eps, abs_tol) and report.json. `save` writes all of it or nothing.
+remap_xy, atlas_size, eps, abs_tol), report.json and, for every layout but identity,
+indirection.dds: the original atlas (W×H) as R16G16_UINT, each pixel the packed-atlas pixel
+(x, y) of its texel, padding pixels pointing where their nearest covered pixel points (the
+runtime's first fetch, docs/runtime.md). `save` writes all of it or nothing.
 """
 
 from __future__ import annotations
@@ -14,13 +17,27 @@ from pathlib import Path
 
 import numpy as np
 
+from jaxlm.contracts.arrays import fill_index
 from jaxlm.contracts.channels import TEXTURES, is_direction
-from jaxlm.contracts.dds import EncodedTexture, decode_dds, dds_bytes, read_dds, write_dds
+from jaxlm.contracts.dds import (EncodedTexture, decode_dds, dds_bytes, read_dds, read_indirection, write_dds,
+                                 write_indirection)
 from jaxlm.contracts.errors import JaxlmError
 from jaxlm.contracts.files import atomic_dir, check_output, load_npz, save_npz, write_json
 from jaxlm.contracts.merged import Merged
 
 KIND = "optimize"   # the OUTPUT_MARK kind of an OUT/ folder
+INDIRECTION = "indirection.dds"
+IDENTITY = "identity"   # the one layout that keeps every texel at its baked pixel (no indirection)
+
+
+def build_indirection(remap_xy: np.ndarray, texel_xy: np.ndarray, atlas_size) -> np.ndarray:
+    """The indirection of a layout: uint16 (H, W, 2) over the original atlas size (W, H), each
+    pixel the packed-atlas (x, y) of its texel (remap_xy int (N, 2) of texels at texel_xy int
+    (N, 2)), an empty pixel that of its nearest covered pixel (fill_index). JaxlmError when a
+    packed coordinate does not fit 16 bits."""
+    if len(remap_xy) and int(remap_xy.max()) > np.iinfo(np.uint16).max:
+        raise JaxlmError(f"packed atlas coordinate {int(remap_xy.max())} does not fit R16G16_UINT")
+    return remap_xy[fill_index(texel_xy, atlas_size)].astype(np.uint16)
 
 
 @dataclass
@@ -30,7 +47,8 @@ class Optimized:
     merged: the texel groups (Merged); remap_xy int32 (N, 2): the pixel of the packed atlas
     that holds each input texel's value; atlas_size int32 (2,): (W', H'), multiples of 4;
     textures: TEXTURES name -> EncodedTexture of the packed atlas; report: the figures of
-    report.json (sizes, errors, times).
+    report.json (sizes, errors, times; "layout" names the layout); indirection: uint16
+    (H, W, 2) over the original atlas (build_indirection), None for the identity layout only.
     """
 
     merged: Merged
@@ -39,10 +57,16 @@ class Optimized:
     textures: dict[str, EncodedTexture]
     report: dict = field(default_factory=dict)
     source: str = "optimized data"
+    indirection: np.ndarray | None = None
 
     @property
     def group(self) -> np.ndarray:
         return self.merged.group
+
+    @property
+    def layout(self) -> str | None:
+        """The layout report.json names (None when it names none)."""
+        return self.report.get("layout")
 
     def decode(self, texture: str) -> np.ndarray:
         """Texture `texture` (TEXTURES) decoded by imagecodecs (independent of jaxlm's own
@@ -60,14 +84,18 @@ class Optimized:
         check_output(out_dir, kind=KIND, force=force)
         start = time.perf_counter()
         with atomic_dir(out_dir, KIND) as tmp:
+            files = [f"{name}.dds" for name in TEXTURES]
             for name in TEXTURES:
                 write_dds(tmp / f"{name}.dds", self.textures[name])
+            if self.indirection is not None:
+                write_indirection(tmp / INDIRECTION, self.indirection)
+                files.append(INDIRECTION)
             save_npz(tmp / "optimized.npz", {"group": self.merged.group, "merged": self.merged.merged,
                                              "remap_xy": self.remap_xy, "atlas_size": self.atlas_size,
                                              "eps": np.float64(self.merged.eps),
                                              "abs_tol": np.float64(self.merged.abs_tol)})
             if "bytes" in self.report:
-                self.report["bytes"]["dds_files"] = sum((tmp / f"{n}.dds").stat().st_size for n in TEXTURES)
+                self.report["bytes"]["dds_files"] = sum((tmp / f).stat().st_size for f in files)
             times = self.report.setdefault("times_s", {})
             times["write"] = time.perf_counter() - start
             times["total"] = times.get("total", 0.0) + times["write"]
@@ -95,13 +123,15 @@ class Optimized:
             except OSError as e:
                 raise JaxlmError(f"{path}: unreadable ({e.strerror})") from None
             textures[name] = read_dds(blob, "direction" if is_direction(name) else "lighting", str(path))
-        optimized = cls(merged, data["remap_xy"], data["atlas_size"], textures, report, source=str(out))
+        optimized = cls(merged, data["remap_xy"], data["atlas_size"], textures, report, source=str(out),
+                        indirection=load_indirection(out, report.get("layout")))
         optimized.validate()
         return optimized
 
     def validate(self) -> None:
         """Raise JaxlmError unless the groups are valid, remap_xy int (N, 2) lies inside an
-        atlas_size of positive multiples of 4, and every texture has that size."""
+        atlas_size of positive multiples of 4, every texture has that size, and the indirection
+        (present unless the layout is identity) is uint16 (H, W, 2) pointing inside the atlas."""
         self.merged.validate()
         where, xy, size = self.source, self.remap_xy, self.atlas_size
         n = len(self.merged.group)
@@ -118,6 +148,51 @@ class Optimized:
             enc = self.textures[name]
             if (enc.width, enc.height) != tuple(int(s) for s in size):
                 raise JaxlmError(f"{where}: {name} is {enc.width}x{enc.height}, the atlas {size[0]}x{size[1]}")
+        self._validate_indirection()
+
+    def _validate_indirection(self) -> None:
+        """The indirection part of `validate`."""
+        where, ind, size = self.source, self.indirection, self.atlas_size
+        if ind is None:
+            if self.layout != IDENTITY:
+                raise JaxlmError(f"{where}: no {INDIRECTION} (only the identity layout ships without one; "
+                                 f"this is layout {self.layout!r})")
+            return
+        if ind.dtype != np.uint16 or ind.ndim != 3 or ind.shape[2] != 2:
+            raise JaxlmError(f"{where}: {INDIRECTION} must be uint16 (H, W, 2), got {ind.dtype} {ind.shape}")
+        if ind.size and (ind[..., 0].max() >= size[0] or ind[..., 1].max() >= size[1]):
+            raise JaxlmError(f"{where}: {INDIRECTION} points outside the {size[0]}x{size[1]} packed atlas")
+
+    def check_baked(self, baked) -> None:
+        """Raise JaxlmError unless this output belongs to `baked` (a jaxlm.contracts.baked.Baked):
+        one group per baked texel, and an indirection of the baked atlas size that sends every
+        texel's pixel to its remap_xy (identity: the texels stay at their baked pixels)."""
+        self.merged.validate(n_texels=len(baked))
+        w, h = (int(s) for s in baked.atlas_size)
+        xy = np.asarray(baked.texel_xy, np.int64)
+        if self.indirection is None:
+            if not np.array_equal(self.remap_xy, xy):
+                raise JaxlmError(f"{self.source}: an identity layout whose remap_xy is not {baked.source}'s texel_xy")
+            return
+        if self.indirection.shape[:2] != (h, w):
+            raise JaxlmError(f"{self.source}: {INDIRECTION} is {self.indirection.shape[1]}x{self.indirection.shape[0]}, "
+                             f"the baked atlas of {baked.source} is {w}x{h}")
+        if not np.array_equal(self.indirection[xy[:, 1], xy[:, 0]], self.remap_xy):
+            raise JaxlmError(f"{self.source}: {INDIRECTION} disagrees with remap_xy at the baked texels")
+
+
+def load_indirection(out: Path, layout) -> np.ndarray | None:
+    """OUT/indirection.dds as uint16 (H, W, 2); None when absent and the layout is identity
+    (JaxlmError when absent otherwise, or unreadable)."""
+    path = out / INDIRECTION
+    if not path.exists() and layout == IDENTITY:
+        return None
+    try:
+        blob = path.read_bytes()
+    except OSError as e:
+        raise JaxlmError(f"{path}: unreadable ({e.strerror}); every layout but identity needs it "
+                         f"(re-run jaxlm optimize)") from None
+    return read_indirection(blob, str(path))
 
 
 def _jsonable(obj):

@@ -7,6 +7,7 @@ import json
 
 import numpy as np
 
+from jaxlm.baker.frames import RNM_TANGENT_SPACE
 from jaxlm.contracts.baked import Baked
 from jaxlm.contracts.channels import CONFIGS, map_columns
 from jaxlm.contracts.errors import JaxlmError
@@ -15,6 +16,7 @@ from jaxlm.rendering.view import View
 BACKGROUND = np.array([24, 24, 32], np.uint8)   # misses: dark blue-grey, unlike any unlit wall
 DIFF_RED = np.array([1.0, 0.0, 0.0], np.float32)
 BASIS_MAPS = ("b0", "b1", "b2")
+FLAT_NORMAL = np.array([0.0, 0.0, 1.0])   # the tangent-space normal without a normal map
 
 
 def check_config(config: str) -> None:
@@ -49,12 +51,18 @@ def basis_irradiance(texels: np.ndarray, config: str) -> np.ndarray:
     return np.stack([texels[:, map_columns(config, m)] for m in BASIS_MAPS], axis=1)
 
 
+def shader_weights(count: int, normal: np.ndarray = FLAT_NORMAL) -> np.ndarray:
+    """The RNM weights the runtime shader computes in tangent space (lightmap.glsl's
+    rnmWeights) for a tangent-space normal (3,) (default: no normal map): float32 (count, 3)."""
+    weights = rnm_weights(np.asarray(normal)[None], RNM_TANGENT_SPACE[None])
+    return np.repeat(weights, count, axis=0)
+
+
 def hit_lighting(view: View, baked: Baked, b: np.ndarray, config: str) -> np.ndarray:
-    """RNM lighting float32 (P, 3) of the hit pixels of `view` from their texels' basis
-    irradiances b float32 (P, 3, 3) (row-major hit order); lamps shown as emitters."""
-    rows = view.texel[view.hit]
-    weights = rnm_weights(baked.normal[rows], baked.basis[rows])
-    return with_emitters(view, baked, rnm_lighting(b, weights), config)
+    """RNM lighting float32 (P, 3) of the hit pixels of `view` from their basis irradiances
+    b float32 (P, 3, 3) (row-major hit order), weighted as the shader does (shader_weights);
+    lamps shown as emitters."""
+    return with_emitters(view, baked, rnm_lighting(b, shader_weights(len(b))), config)
 
 
 def view_lighting(view: View, baked: Baked, texels: np.ndarray, config: str = "hq") -> np.ndarray:

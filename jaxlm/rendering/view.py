@@ -10,15 +10,18 @@ from jaxlm.contracts.arrays import fill_index
 from jaxlm.contracts.baked import Baked
 from jaxlm.contracts.errors import JaxlmError
 from jaxlm.rendering.camera import Camera
+from jaxlm.rendering.taps import filter_taps
 
 
 @dataclass(frozen=True)
 class View:
-    """One traced view: texel (H, W) int64 row of baked texels seen by each pixel, -1 on a
-    miss; face (H, W) int64 the mesh triangle hit, -1 on a miss."""
+    """One traced view: texel (H, W) int64 row of baked texels seen by each pixel (the nearest
+    texel), -1 on a miss; face (H, W) int64 the mesh triangle hit, -1 on a miss; uv float32
+    (H, W, 2) the lightmap UV of each hit, 0 on a miss."""
 
     texel: np.ndarray
     face: np.ndarray
+    uv: np.ndarray
 
     @property
     def hit(self) -> np.ndarray:
@@ -84,10 +87,12 @@ def trace_view(baked: Baked, camera: Camera, size: tuple[int, int], *,
                threads: int | None = None) -> View:
     """Trace primary rays against the baked mesh and find the atlas texel each pixel sees.
 
-    The hit's lightmap UV (interpolated with the barycentrics) picks the nearest texel:
-    pixel (x, y) = floor(u·W), floor(v·H), clamped to the atlas; a pixel no texel covers
-    (a chart's gutter) reads the nearest covered one, so the hit reads its own chart's edge.
+    The hit's lightmap UV (interpolated with the barycentrics, kept in float32 as a GPU
+    interpolates it) picks the nearest texel: pixel (x, y) = floor(u·W), floor(v·H), clamped
+    to the atlas (jaxlm.rendering.sampling's nearest tap); a pixel no texel covers (a chart's
+    gutter) reads the nearest covered one, so the hit reads its own chart's edge.
     """
+
     check_renderable(baked)
     width, height = size
     if width < 1 or height < 1:
@@ -97,10 +102,10 @@ def trace_view(baked: Baked, camera: Camera, size: tuple[int, int], *,
     hit = prim >= 0
     corners = np.asarray(baked.mesh_uv, np.float64)[baked.mesh_faces[prim[hit]]]
     u, v = bary[hit, :1].astype(np.float64), bary[hit, 1:].astype(np.float64)
-    uv = (1 - u - v) * corners[:, 0] + u * corners[:, 1] + v * corners[:, 2]
-    atlas_w, atlas_h = (int(s) for s in baked.atlas_size)
-    x = np.clip(np.floor(uv[:, 0] * atlas_w), 0, atlas_w - 1).astype(np.int64)
-    y = np.clip(np.floor(uv[:, 1] * atlas_h), 0, atlas_h - 1).astype(np.int64)
+    uv = np.zeros((len(prim), 2), np.float32)
+    uv[hit] = (1 - u - v) * corners[:, 0] + u * corners[:, 1] + v * corners[:, 2]
+    x, y, _ = filter_taps(uv[hit], baked.atlas_size, baked.atlas_size, "nearest")
     texel = np.full(len(prim), -1, np.int64)
-    texel[hit] = fill_index(baked.texel_xy, baked.atlas_size)[y, x]
-    return View(texel=texel.reshape(height, width), face=prim.astype(np.int64).reshape(height, width))
+    texel[hit] = fill_index(baked.texel_xy, baked.atlas_size)[y[:, 0], x[:, 0]]
+    return View(texel=texel.reshape(height, width), face=prim.astype(np.int64).reshape(height, width),
+                uv=uv.reshape(height, width, 2))

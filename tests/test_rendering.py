@@ -441,3 +441,40 @@ def test_an_output_without_its_indirection_or_of_another_atlas_is_one_clear_erro
     wrong = dataclasses.replace(data, indirection=data.indirection[:-4])
     with pytest.raises(JaxlmError, match="indirection.dds is 84x52, the baked atlas .* is 84x56"):
         R.render(baked, optimized=wrong, camera=CORNELL, size=SIZE)
+
+
+@pytest.mark.parametrize("language", ["glsl", "hlsl"])
+def test_shipped_shaders_use_the_bakers_basis_and_compile(language, tmp_path):
+    """The RNM basis in the runtime code is jaxlm.baker.frames'; with glslangValidator
+    installed, each compiles in a fragment shader that calls every function."""
+    import re
+    import shutil
+    import subprocess
+
+    from jaxlm.baker.frames import RNM_TANGENT_SPACE
+    from jaxlm.rendering.sampling import runtime_shader
+
+    source = runtime_shader(language)
+    block = source[source.index("JAXLM_RNM_BASIS[3]"):source.index(";", source.index("JAXLM_RNM_BASIS[3]"))]
+    numbers = [float(v) for v in re.findall(r"-?\d+\.\d+", block)]
+    np.testing.assert_allclose(np.reshape(numbers, (3, 3)), RNM_TANGENT_SPACE, atol=1e-8)
+    validator = shutil.which("glslangValidator")
+    if validator is None:
+        pytest.skip("glslangValidator is not installed (apt-get install glslang-tools)")
+    if language == "glsl":
+        main = ("#version 400\n" + source + "\nuniform usampler2D ind; uniform sampler2D m0, m1, m2, m3, m4;\n"
+                "in vec2 uv; out vec4 color;\nvoid main() {\n"
+                "  JaxlmLightmap a = jaxlmSampleIndirect(uv, ind, m0, m1, m2, m3, m4, 2.0, -1.0);\n"
+                "  JaxlmLightmap b = jaxlmSampleIdentity(uv, vec2(1.0), m0, m1, m2, m3, m4, 2.0, -1.0);\n"
+                "  color = vec4(jaxlmShade(a, vec3(0, 0, 1)) + jaxlmShade(b, vec3(0, 0, 1)), 1.0);\n}\n")
+        path, args = tmp_path / "t.frag", []             # validated as OpenGL GLSL
+    else:
+        main = (source + "\nTexture2D<uint2> Ind; Texture2D<float3> M0, M1, M2, M3, M4; SamplerState S;\n"
+                "float4 main(float2 uv : TEXCOORD0) : SV_Target {\n"
+                "  JaxlmLightmap a = jaxlmSampleIndirect(uv, Ind, M0, M1, M2, M3, M4, 2.0, -1.0);\n"
+                "  JaxlmLightmap b = jaxlmSampleIdentity(uv, float2(1, 1), S, M0, M1, M2, M3, M4, 2.0, -1.0);\n"
+                "  return float4(jaxlmShade(a, float3(0, 0, 1)) + jaxlmShade(b, float3(0, 0, 1)), 1);\n}\n")
+        path, args = tmp_path / "t.hlsl", ["-D", "-S", "frag", "-e", "main", "-V", "-o", str(tmp_path / "t.spv")]
+    path.write_text(main)
+    result = subprocess.run([validator, *args, str(path)], capture_output=True, text=True)
+    assert result.returncode == 0, result.stdout + result.stderr

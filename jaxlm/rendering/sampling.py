@@ -20,6 +20,7 @@ import numpy as np
 from jaxlm.contracts.arrays import fill_index
 from jaxlm.contracts.baked import Baked
 from jaxlm.contracts.channels import map_columns
+from jaxlm.contracts.errors import JaxlmError
 from jaxlm.contracts.optimized import Optimized
 from jaxlm.rendering.compare import lighting_map
 from jaxlm.rendering.taps import blend, filter_taps
@@ -64,3 +65,13 @@ def sample_optimized(optimized: Optimized, baked: Baked, uv: np.ndarray, config:
     optimized.check_baked(baked)
     clamp = optimized.atlas_size if optimized.indirection is None else baked.atlas_size
     return sample(optimized_lookup(optimized, config, maps), uv, baked.atlas_size, clamp, filter)
+
+
+def runtime_shader(language: str) -> str:
+    """The shipped runtime sampling code whose reference this module is, as text:
+    jaxlm/runtime/lightmap.glsl ("glsl") or lightmap.hlsl ("hlsl")."""
+    from importlib.resources import files
+
+    if language not in ("glsl", "hlsl"):
+        raise JaxlmError(f"shader language {language!r} is not glsl or hlsl")
+    return files("jaxlm").joinpath("runtime", f"lightmap.{language}").read_text(encoding="utf-8")

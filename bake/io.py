@@ -26,7 +26,7 @@ def check_bake_outputs(path: str | Path, exr_dir: str | Path | None, inputs=(), 
     out = check_output(path, inputs=inputs, what="-o")
     if exr_dir is not None:
         folder = check_output(exr_dir, inputs=inputs, kind=EXR_KIND, force=force, what="--exr")
-        if folder in out.parents:
+        if folder == out or folder in out.parents:
             raise JaxlmError(f"-o {path}: lies inside the --exr folder {exr_dir}, which is replaced whole; "
                              "write baked.npz elsewhere")
 

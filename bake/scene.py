@@ -64,6 +64,9 @@ LIGHT_KEYS = {
 }
 MESH_KEYS = {"path", "shape", "transform", "albedo"}
 MIN_RESOLUTION = 8   # two BC blocks a side: below it no chart gets a useful texel
+MAX_RESOLUTION = 16384
+MAX_SAMPLES = 1 << 20   # per texel: far beyond any useful bake, and it bounds a work item's memory
+MAX_BOUNCES = 32
 BAKE_KEYS = {"resolution", "texels_per_unit", "bounces", "samples", "seed", "denoise",
              "noise_target"}
 TOP_KEYS = {"meshes", "lights", "bake"}
@@ -169,7 +172,8 @@ def _matrix(value: Any, where: str) -> np.ndarray:
     return m
 
 
-def _number(d: dict, key: str, where: str, kind: type, *, minimum: float, default: Any) -> Any:
+def _number(d: dict, key: str, where: str, kind: type, *, minimum: float, default: Any,
+            maximum: float | None = None) -> Any:
     if key not in d:
         return default
     v = d[key]
@@ -179,6 +183,8 @@ def _number(d: dict, key: str, where: str, kind: type, *, minimum: float, defaul
     if v < minimum or (kind is float and v <= 0):
         need = f"at least {minimum}" if minimum > 1 else "positive" if minimum > 0 or kind is float else ">= 0"
         raise JaxlmError(f"{where}.{key}: must be {need}, got {v!r}")
+    if maximum is not None and v > maximum:
+        raise JaxlmError(f"{where}.{key}: at most {maximum}, got {v!r}")
     return kind(v)
 
 
@@ -232,18 +238,16 @@ def _parse_settings(d: Any, where: str = "bake") -> BakeSettings:
         raise JaxlmError(f"{where}: give either 'resolution' or 'texels_per_unit', not both")
     default = BakeSettings()
     tpu = _number(d, "texels_per_unit", where, float, minimum=0, default=None)
-    resolution = _number(d, "resolution", where, int, minimum=MIN_RESOLUTION,
+    resolution = _number(d, "resolution", where, int, minimum=MIN_RESOLUTION, maximum=MAX_RESOLUTION,
                          default=None if tpu else default.resolution)
-    if resolution is not None and resolution > 16384:
-        raise JaxlmError(f"{where}.resolution: at most 16384, got {resolution}")
     denoise = d.get("denoise", default.denoise)
     if not isinstance(denoise, bool):
         raise JaxlmError(f"{where}.denoise: expected true or false, got {denoise!r}")
     return BakeSettings(
         resolution=resolution, texels_per_unit=tpu,
-        bounces=_number(d, "bounces", where, int, minimum=0, default=default.bounces),
-        samples=_number(d, "samples", where, int, minimum=1, default=default.samples),
-        seed=_number(d, "seed", where, int, minimum=0, default=default.seed),
+        bounces=_number(d, "bounces", where, int, minimum=0, maximum=MAX_BOUNCES, default=default.bounces),
+        samples=_number(d, "samples", where, int, minimum=1, maximum=MAX_SAMPLES, default=default.samples),
+        seed=_number(d, "seed", where, int, minimum=0, maximum=2 ** 32 - 1, default=default.seed),
         denoise=denoise,
         noise_target=_number(d, "noise_target", where, float, minimum=0, default=None))
 

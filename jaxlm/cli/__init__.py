@@ -27,9 +27,16 @@ from jaxlm.contracts.interrupts import committed  # noqa: E402
 SUBCOMMANDS = ("bake", "merge", "optimize", "verify", "render", "report")
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with the CLI's one-line errors (argparse prints the usage block too)."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     """The parser of every subcommand, or of `only` (importing only its module)."""
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="jaxlm",
         description="Bake lightmaps, merge similar texels and pack them into BC6H/BC7 textures.",
     )

@@ -119,7 +119,7 @@ def check_output(path: str | os.PathLike, *, inputs=(), kind: str | None = None,
         raise JaxlmError(f"{what} {raw}: is the working folder (or holds it); choose a new path")
     for source in (Path(i).resolve() for i in inputs):
         if out == source or (kind is not None and _inside(out, source)) \
-                or (out.parent == source and out.name in _manifest(source).get("files", [])):
+                or (out.parent == source and out.name in [OUTPUT_MARK, *_manifest(source).get("files", [])]):
             raise JaxlmError(f"{what} {raw}: would overwrite the input {source}")
         if kind is not None and _inside(source, out):
             raise JaxlmError(f"{what} {raw}: the folder holds the input {source} and would be replaced")
@@ -134,8 +134,14 @@ def check_output(path: str | os.PathLike, *, inputs=(), kind: str | None = None,
     parent = out.parent
     while not parent.exists():
         parent = parent.parent
-    if not parent.is_dir() or not os.access(parent, os.W_OK | os.X_OK):
-        raise JaxlmError(f"{what} {raw}: {parent} is not a writable folder")
+    if not parent.is_dir():
+        raise JaxlmError(f"{what} {raw}: {parent} is not a folder")
+    try:   # a real write: permissions alone say nothing for root or read-only file systems
+        fd, probe = tempfile.mkstemp(prefix=_temp_name(out), suffix=".tmp", dir=parent)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as e:
+        raise JaxlmError(f"{what} {raw}: cannot write in {parent} ({e.strerror})") from None
     for stale in _stale_temps(out):
         _remove(stale)
     return out

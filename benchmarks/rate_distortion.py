@@ -3,7 +3,8 @@
 Points, each a `jaxlm.optimize` output of the scene:
 - identity at full resolution;
 - identity baked at lower resolutions (SIDES of the side): the plain way to save memory;
-- optimized at eps 0.5 %, 1 %, 2 %, 4 %.
+- optimized at eps 0.5 %, 1 %, 2 %, 4 % (fallback off: the layout itself, even where
+  `jaxlm optimize` would ship identity instead).
 Bytes: report.json's totals, payload plus indirection, with hq and lq resident (ten maps) and
 with one config resident (five maps). Errors:
 - texel RMSLE: report.json's mean over the eight lighting maps, against the point's own bake
@@ -128,7 +129,7 @@ def run(full: Baked, bake_at, cameras) -> list:
         for side in SIDES:
             rows.append(point(f"identity x{side}", bake_at(side), reference, cameras, layout="identity"))
     for eps in EPS:
-        rows.append(point(f"optimized eps {100 * eps:g}%", full, reference, cameras, eps=eps))
+        rows.append(point(f"optimized eps {100 * eps:g}%", full, reference, cameras, eps=eps, fallback=False))
     return rows
 
 

@@ -18,6 +18,11 @@ Layouts:
   dilation), so blocks on chart borders stay as uniform as their texels allow. This is the
   baseline users have today.
 
+Never worse than identity (`fallback`, on by default): a layout that takes more bytes than
+the identity layout with one config resident is checked against the identity layout's mean
+lighting RMSLE; when it loses on both, the identity layout is returned instead, and
+report.json "fallback" records the comparison either way.
+
 Errors (report.json "textures"), per texture, over all N input texels and 3 channels, each
 input texel compared with the decoded texture at its remap_xy:
 - rmsle: sqrt(mean((log2(d + 1) - log2(x + 1))^2)); for direction maps on the stored values
@@ -165,21 +170,50 @@ def _blocks(merged: Merged, baked: Baked, layout, progress) -> tuple[np.ndarray,
 
 def optimize(baked: Baked, *, eps: float = criterion.DEFAULT_EPS, abs_tol: float = criterion.DEFAULT_ABS_TOL,
              method: str = "fast", layout: str = "optimized", seed: int = 0, progress: bool = True,
-             log: Callable[[str], None] | None = None, on_stage: Callable[[str, float], None] | None = None
-             ) -> Optimized:
+             log: Callable[[str], None] | None = None, on_stage: Callable[[str, float], None] | None = None,
+             fallback: bool = True) -> Optimized:
     """Merge, pack and encode a Baked lightmap in memory; `Optimized.save(dir)` writes OUT/.
 
     progress: tqdm bars (and, without `log`, the stage lines through tqdm.write); log: where
-    the stage lines go; on_stage(name, seconds) as each stage ends. Raises JaxlmError on bad
-    input or options.
+    the stage lines go; on_stage(name, seconds) as each stage ends. fallback: never return
+    something worse than the identity layout — where `layout` takes more bytes than identity
+    with one config resident and also has the higher mean lighting RMSLE, say so and return
+    the identity layout instead (report.json "fallback" records both). Raises JaxlmError on
+    bad input or options.
     """
     eps, abs_tol = check_options(eps, abs_tol, method, layout, seed)
     baked.validate()
+    if len(baked.texels) == 0:
+        raise JaxlmError(f"{baked.source}: no texels")
+    log = log or (tqdm.write if progress else None)
+    options = dict(eps=eps, abs_tol=abs_tol, method=method, seed=seed, progress=progress)
+    chosen = _optimize(baked, Stages("jaxlm optimize", log=log, on_stage=on_stage), layout=layout, **options)
+    sizes = chosen.report["bytes"]
+    if not fallback or layout == IDENTITY or sizes["total_one"] <= sizes["identity_one"]:
+        return chosen
+    stages = Stages("jaxlm optimize (identity check)", log=log, on_stage=on_stage)
+    identity = _optimize(baked, stages, layout=IDENTITY, **options)
+    worse = chosen.report["mean_rmsle_lighting"] > identity.report["mean_rmsle_lighting"]
+    record = {"layout": layout, "total_one": sizes["total_one"], "identity_one": sizes["identity_one"],
+              "mean_rmsle_lighting": chosen.report["mean_rmsle_lighting"],
+              "identity_mean_rmsle_lighting": identity.report["mean_rmsle_lighting"],
+              "shipped": IDENTITY if worse else layout}
+    if not worse:
+        chosen.report["fallback"] = record
+        return chosen
+    stages.say(f"layout {layout} loses to identity on both bytes with one config resident "
+               f"({sizes['total_one']} > {sizes['identity_one']}) and mean lighting RMSLE "
+               f"({record['mean_rmsle_lighting']:.5f} > {record['identity_mean_rmsle_lighting']:.5f}): "
+               f"writing the identity layout instead")
+    identity.report["fallback"] = record
+    return identity
+
+
+def _optimize(baked: Baked, stages: Stages, *, layout: str, eps: float, abs_tol: float, method: str,
+              seed: int, progress: bool) -> Optimized:
+    """One layout of `optimize` (checked options, validated non-empty baked), timed in `stages`."""
     texels = baked.texels
     n = len(texels)
-    if n == 0:
-        raise JaxlmError(f"{baked.source}: no texels")
-    stages = Stages("jaxlm optimize", log=log or (tqdm.write if progress else None), on_stage=on_stage)
     merged = stages.run("merge", _merge, texels, layout=layout, method=method, eps=eps, abs_tol=abs_tol,
                         seed=seed, progress=progress)
     m = len(merged.merged)

@@ -280,3 +280,21 @@ def test_cli_summary_names_both_residency_cases(baked_file, tmp_path, capsys):
     last = capsys.readouterr().out.strip().splitlines()[-1]
     assert last.startswith(f"jaxlm optimize: wrote {tmp_path / 'out'}: ")
     assert "hq+lq resident" in last and "with one config" in last and "indirection" in last
+
+
+def test_a_layout_worse_than_identity_on_bytes_and_error_ships_identity():
+    """The box of synthetic_baked: smooth charts BC-encode well in place, while the sorted
+    layout pays 4 bytes a texel of indirection and mixes neighbours: identity wins both."""
+    from synthetic_baked import synthetic_baked
+
+    baked = Baked.from_arrays(synthetic_baked(chart=12, pad=1))
+    lines = []
+    shipped = optimize(baked, layout="sorted", progress=False, log=lines.append)
+    kept = optimize(baked, layout="sorted", progress=False, fallback=False)
+    record = shipped.report["fallback"]
+    assert shipped.report["layout"] == "identity" and shipped.indirection is None
+    assert record["shipped"] == "identity" and record["layout"] == "sorted"
+    assert record["total_one"] == kept.report["bytes"]["total_one"] > record["identity_one"]
+    assert record["mean_rmsle_lighting"] == kept.report["mean_rmsle_lighting"] > record["identity_mean_rmsle_lighting"]
+    assert any("loses to identity on both" in line for line in lines)
+    assert kept.report["layout"] == "sorted" and "fallback" not in kept.report

@@ -143,7 +143,7 @@ def test_page_leads_with_the_resident_bytes(tmp_path):
     from jaxlm.pipeline import optimize
 
     baked = Baked.from_arrays(synthetic_baked(chart=8, pad=1))
-    optimized = optimize(baked, layout="sorted", progress=False)
+    optimized = optimize(baked, layout="sorted", progress=False, fallback=False)
     page = REP.build_report(optimized, baked, **OPTIONS)
     b = optimized.report["bytes"]
     assert f"{b['total_both']} bytes with hq+lq resident ({b['total_vs_identity_both']:.1%} of identity)" in page

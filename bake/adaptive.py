@@ -41,12 +41,14 @@ CONFIDENCE = 0.9    # probability that the true variance is below the bound the 
 class AdaptiveResult:
     """mean: float32 (N, C) per-texel estimate; spp: int32 (N,) samples spent per texel;
     rel_se: float32 (N,) final relative standard error of the signal (its upper confidence
-    bound); rounds: rounds run."""
+    bound); rounds: rounds run; variance: float32 (N, C) the estimated variance of each mean
+    (from the spread of the texel's round means, no confidence bound; inf after one round)."""
 
     mean: np.ndarray
     spp: np.ndarray
     rel_se: np.ndarray
     rounds: int
+    variance: np.ndarray
 
     @property
     def total(self) -> int:
@@ -79,6 +81,7 @@ def sample_adaptively(estimate_round: Callable[[np.ndarray, int, int], np.ndarra
     signal_mean = np.zeros(n_texels)               # weighted Welford over round means
     signal_m2 = np.zeros(n_texels)
     rel_se = np.full(n_texels, np.inf)
+    texel_rounds = np.zeros(n_texels, np.int64)
     mean = None
     active = np.arange(n_texels)
     rounds = 0
@@ -89,13 +92,17 @@ def sample_adaptively(estimate_round: Callable[[np.ndarray, int, int], np.ndarra
             round_mean = np.asarray(estimate_round(active, n, rounds), np.float64)
             if mean is None:
                 mean = np.zeros((n_texels, round_mean.shape[1]))
+                m2 = np.zeros_like(mean)
             weight = spp[active] + n
-            mean[active] += (round_mean - mean[active]) * (n / weight)[:, None]
+            step = round_mean - mean[active]
+            mean[active] += step * (n / weight)[:, None]
+            m2[active] += n * step * (round_mean - mean[active])
             y = round_mean.sum(axis=1)
             delta = y - signal_mean[active]
             signal_mean[active] += delta * (n / weight)
             signal_m2[active] += n * delta * (y - signal_mean[active])
             spp[active] = weight
+            texel_rounds[active] += 1
             rounds += 1
             bar.update(n * len(active))
             if rounds >= 2:
@@ -110,12 +117,15 @@ def sample_adaptively(estimate_round: Callable[[np.ndarray, int, int], np.ndarra
             done = (spp[active] >= samples) | reached
             active = active[~done]
     if mean is None:                               # no texels
-        mean = np.zeros((0, 0))
+        mean = m2 = np.zeros((0, 0))
+    # per-sample variance m2 / (R - 1) (weighted Welford over R round means), over spp: of the mean
+    dof = (texel_rounds - 1) * spp
+    variance = np.divide(m2, dof[:, None], out=np.full_like(m2, np.inf), where=dof[:, None] > 0)
     return AdaptiveResult(mean.astype(np.float32), spp.astype(np.int32), rel_se.astype(np.float32),
-                          rounds)
+                          rounds, variance.astype(np.float32))
 
 
-def _round_seed(seed: int, round_: int) -> int:
+def round_seed(seed: int, round_: int) -> int:
     """An independent seed per round: rounds are independent randomised-QMC replicates, which
     is what makes the spread of their means a valid error estimate."""
     return int(np.random.SeedSequence([int(seed), int(round_)]).generate_state(1)[0] >> 1)
@@ -127,9 +137,9 @@ def compute_lighting_adaptive(scene: Scene, samples: Samples, *, noise_target: f
     """jaxlm.baker.lighting.compute_lighting with adaptive effort for the sampled part.
 
     Round r lights the still-active texels with `round_spp` samples and seed
-    _round_seed(seed, r) through compute_lighting itself; round 0 (all texels) also yields the
+    round_seed(seed, r) through compute_lighting itself; round 0 (all texels) also yields the
     exact delta part. The stochastic part is the spp-weighted mean of the rounds, its dir
-    channels renormalised. Returns (Lighting, AdaptiveResult); Lighting.rays and timings sum
+    channels renormalised; Lighting.variance is the rounds' (AdaptiveResult.variance). Returns (Lighting, AdaptiveResult); Lighting.rays and timings sum
     over the rounds. A plan without sampled effects runs compute_lighting once, unchanged.
     """
     from jaxlm.baker.lighting import Lighting, combine, compute_lighting
@@ -139,8 +149,8 @@ def compute_lighting_adaptive(scene: Scene, samples: Samples, *, noise_target: f
     first = {}
 
     def estimate_round(idx, spp, round_):
-        part = with_settings(scene, samples=spp, seed=_round_seed(settings.seed, round_))
-        lit = compute_lighting(part, samples.take(idx), progress=False, tracer=tracer)
+        part = with_settings(scene, samples=spp, seed=round_seed(settings.seed, round_))
+        lit = compute_lighting(part, samples.take(idx), progress=False, tracer=tracer, rounds=1)
         first.setdefault("lighting", lit)
         for key, value in lit.rays.items():
             rays[key] = rays.get(key, 0) + value
@@ -169,4 +179,4 @@ def compute_lighting_adaptive(scene: Scene, samples: Samples, *, noise_target: f
     delta = first["lighting"].delta
     return Lighting(texels=combine(delta, stochastic), delta=delta, stochastic=stochastic,
                     rays=rays, culled=first["lighting"].culled, plan=plan,
-                    timings=timings), result
+                    timings=timings, variance=result.variance), result

@@ -46,6 +46,8 @@ class BakeResult:
     timings: stage -> wall seconds. rays: effect -> rays.
     trace_seconds: effect -> seconds spent inside embreex, summed over the tracing threads.
     threads: how many tracing threads ran.
+    noise: the denoiser's estimated noise per map (jaxlm.baker.denoise.NoiseReport), or None
+        when it did not run.
     """
 
     texels: np.ndarray
@@ -59,6 +61,7 @@ class BakeResult:
     rays: dict[str, int] = field(default_factory=dict)
     trace_seconds: dict[str, float] = field(default_factory=dict)
     threads: int = 1
+    noise: object | None = None
 
     def baked(self) -> Baked:
         """The baked.npz contract of this bake (validated: finite texels, shapes, dtypes)."""
@@ -85,13 +88,16 @@ def render_mesh(scene: Scene, unwrapped: Unwrap) -> dict[str, np.ndarray]:
     }
 
 
-def _denoise(lighting: Lighting, samples: Samples, enabled: bool, progress: bool) -> np.ndarray:
-    """The denoise stage: jaxlm.baker.denoise on the sampled part only (a no-op without one)."""
+def _denoise(lighting: Lighting, samples: Samples, enabled: bool, progress: bool,
+             noise_target: float | None) -> np.ndarray:
+    """The denoise stage: jaxlm.baker.denoise on the sampled part only (a no-op without one),
+    keeping maps already at noise_target (None: the denoiser's default)."""
     if not enabled or lighting.stochastic is None:
         return lighting.texels
     from jaxlm.baker.denoise import denoise_lighting  # pyoidn loads only when there is noise
 
-    return denoise_lighting(lighting, samples, enabled=enabled, progress=progress)
+    return denoise_lighting(lighting, samples, enabled=enabled, progress=progress,
+                            noise_target=noise_target)
 
 
 def bake_scene(scene: Scene, *, progress: bool = True, threads: int | None = None,
@@ -132,7 +138,11 @@ def bake_scene(scene: Scene, *, progress: bool = True, threads: int | None = Non
         lighting, _ = stage("lighting", compute_lighting_adaptive, scene, samples,
                             noise_target=settings.noise_target, tracer=tracer, progress=progress,
                             log=say)
-    texels = stage("denoise", _denoise, lighting, samples, settings.denoise, progress)
+    texels = stage("denoise", _denoise, lighting, samples, settings.denoise, progress,
+                   settings.noise_target)
+    if lighting.noise is not None:
+        say("noise (relative standard error per map, before -> after denoising):\n"
+            + "\n".join(lighting.noise.lines()))
     rays = {"antileak": int(tracer.rays.get("antileak", 0)), **lighting.rays}
     say(lighting.summary())
     say(f"  antileak      {rays['antileak']:>14,} rays")
@@ -142,7 +152,8 @@ def bake_scene(scene: Scene, *, progress: bool = True, threads: int | None = Non
     return BakeResult(texels=texels, samples=samples, lighting=lighting,
                       mesh=render_mesh(scene, unwrapped), scene_json=scene.source_json,
                       scene_name=scene.name, unwrapped=unwrapped, timings=timings, rays=rays,
-                      trace_seconds=dict(tracer.trace_seconds), threads=tracer.threads)
+                      trace_seconds=dict(tracer.trace_seconds), threads=tracer.threads,
+                      noise=lighting.noise)
 
 
 def bake(scene: Scene | str, *, progress: bool = False, threads: int | None = None,

@@ -30,6 +30,17 @@ lighting is smooth, and stops at chart borders, creases (normals) and light edge
 luminance steps, per map). It also smooths the sampled light's dir (OIDN takes no signed
 values; a sky dir at 64 samples scatters by ~1.5 degrees), as dom-weighted vectors.
 
+Noise guidance (issue 15): the lighting stage measures each stochastic channel's standard error
+(`Lighting.variance`, from independent rounds). With it the denoiser moves a texel only as far
+as its noise calls for: (a) the smoothing's range stop also stops at differences larger than
+`NOISE_STOP` standard errors of the two texels (SVGF-like: where the noise is low, real detail
+such as a contact shadow or a sky occlusion gradient is above it and stays); (b) every denoised
+colour channel is clamped to its noisy value ± `CLAMP_SE` standard errors (and >= 0); (c) a map
+whose relative standard error (of its RGB sum, against the texel's exact + sampled light) is at
+or below the noise target (`bake.noise_target`, else `KEEP_REL_SE`) keeps its noisy value, and
+its dir too for a dom map. The smoothing also stops at changes of the RNM basis orientation
+(like the normal stop) and leaves charts of fewer than `SMALL_CHART` texels to OIDN alone.
+
 Only sampled effects are denoised (sky, rect lights, indirect: `Lighting.stochastic`); delta
 lights are exact (`Lighting.delta`) and are recombined untouched by the lighting stage's own
 `combine` (b maps add; dom/dir from the stronger part). A chart of one texel, or a few, is
@@ -63,7 +74,12 @@ FILL_RADIUS = 6     # its truncation
 SMOOTH_LEVELS = 4        # a-trous levels: steps 1, 2, 4, 8 texels, a reach of 2 (2^L - 1) = 30
 SMOOTH_SIGMA = 0.1       # range stop: relative luminance difference of a map, per level ...
 SMOOTH_DECAY = 0.5       # ... times this at each level
-SMOOTH_NORMAL_POWER = 64.0   # normal stop: weight (n_i . n_j)^power
+SMOOTH_NORMAL_POWER = 64.0   # normal stop: weight (n_i . n_j)^power; the basis stop likewise
+NOISE_STOP = 2.0     # range stop on noise: weight exp(-d² / (2 NOISE_STOP² (var_i + var_j)))
+CLAMP_SE = 2.0       # a denoised value stays within its noisy value ± CLAMP_SE standard errors
+# (on the curved Mitsuba case at 1,024 spp, objects only: p90 7.1% at 3, 6.6% at 2; raw 6.0%)
+KEEP_REL_SE = 0.01   # default noise target: a map this quiet is kept as sampled (the merge rule's 1%)
+SMALL_CHART = 16     # charts of fewer texels are not smoothed (too little to average with)
 _B3 = np.array([1 / 16, 1 / 4, 3 / 8, 1 / 4, 1 / 16])   # the a-trous B3-spline taps
 
 
@@ -213,10 +229,13 @@ def denoise_atlas(values: np.ndarray, texel_xy: np.ndarray, atlas_size, chart_id
 
 
 @numba.njit(parallel=True, cache=True)
-def _atrous_level(values, n_guide, normal, chart, dark, lut, xy, width, step, sigma, power, out):
+def _atrous_level(values, var, n_guide, normal, basis, chart, dark, lut, xy, width, step, sigma,
+                  power, noise_stop, out, var_out):
     """One a-trous level: out[i] = the normalised weighted mean of values over the 5x5 taps
-    `step` texels apart around texel i, each weighted by the B3 spline, the normal stop and
-    the range stop of the first n_guide RGB maps; taps off the atlas, empty, dark or in
+    `step` texels apart around texel i, each weighted by the B3 spline, the normal and basis
+    stops and the range stops of the first n_guide RGB maps (relative, and against the noise
+    var (N, n_guide) of each map's RGB sum); var_out[i] = Σ w² var_j / (Σ w)², the variance
+    carried through (texels taken as independent). Taps off the atlas, empty, dark or in
     another chart count 0. Texel order and sums are fixed: the same bytes on any thread count."""
     n, c = values.shape
     height = lut.shape[0] // width
@@ -224,8 +243,11 @@ def _atrous_level(values, n_guide, normal, chart, dark, lut, xy, width, step, si
         if dark[i]:
             for k in range(c):
                 out[i, k] = values[i, k]
+            for m in range(n_guide):
+                var_out[i, m] = var[i, m]
             continue
         acc = np.zeros(c)
+        acc_var = np.zeros(n_guide)
         total = 0.0
         for dy in range(-2, 3):
             y = xy[i, 1] + dy * step
@@ -240,6 +262,9 @@ def _atrous_level(values, n_guide, normal, chart, dark, lut, xy, width, step, si
                     continue
                 cos = normal[i, 0] * normal[j, 0] + normal[i, 1] * normal[j, 1] \
                     + normal[i, 2] * normal[j, 2]
+                for k in range(3):
+                    cos = min(cos, basis[i, k, 0] * basis[j, k, 0] + basis[i, k, 1] * basis[j, k, 1]
+                              + basis[i, k, 2] * basis[j, k, 2])
                 if cos <= 0.0:
                     continue
                 worst = 0.0
@@ -249,84 +274,195 @@ def _atrous_level(values, n_guide, normal, chart, dark, lut, xy, width, step, si
                     if gi + gj > 0.0:
                         r = 2.0 * (gi - gj) / (sigma * (gi + gj))
                         worst = max(worst, r * r)
+                    spread = var[i, m] + var[j, m]
+                    if spread < np.inf and gi != gj:
+                        worst = max(worst, (gi - gj) ** 2 / (noise_stop ** 2 * spread)
+                                    if spread > 0.0 else np.inf)
                 w = _B3[dx + 2] * _B3[dy + 2] * cos ** power * np.exp(-0.5 * worst)
+                if w <= 0.0:
+                    continue
                 total += w
                 for k in range(c):
                     acc[k] += w * values[j, k]
+                for m in range(n_guide):
+                    acc_var[m] += w * w * var[j, m]
         for k in range(c):
             out[i, k] = acc[k] / total
+        for m in range(n_guide):
+            var_out[i, m] = acc_var[m] / (total * total)
 
 
 def smooth_charts(values: np.ndarray, n_guide: int, normal: np.ndarray, chart: np.ndarray,
-                  texel_xy: np.ndarray, atlas_size, *, levels: int = SMOOTH_LEVELS,
+                  texel_xy: np.ndarray, atlas_size, *, variance: np.ndarray | None = None,
+                  basis: np.ndarray | None = None, levels: int = SMOOTH_LEVELS,
                   sigma: float = SMOOTH_SIGMA, decay: float = SMOOTH_DECAY,
-                  power: float = SMOOTH_NORMAL_POWER) -> np.ndarray:
+                  power: float = SMOOTH_NORMAL_POWER, noise_stop: float = NOISE_STOP,
+                  small_chart: int = SMALL_CHART) -> tuple[np.ndarray, np.ndarray]:
     """Edge-aware smoothing within charts (an edge-avoiding a-trous wavelet filter, Dammertz
     et al. 2010): what OIDN leaves, ~1.5% noise at 64 samples, is still far above the merge
     rule's 1%, and lighting that is smooth in truth should come out smooth enough to merge.
 
     values: float (N, C), its first 3·n_guide columns RGB maps (non-negative) that steer the
     range stop, the rest (signed, e.g. direction vectors) smoothed with the same weights;
-    normal: (N, 3) unit; chart: int (N,); texel_xy: int (N, 2); atlas_size: (W, H).
-    Returns float32 (N, C). Every result is a convex combination of texels of its own chart
+    normal: (N, 3) unit; chart: int (N,); texel_xy: int (N, 2); atlas_size: (W, H);
+    variance: float (N, n_guide) the noise variance of each guide map's RGB sum (None: unknown,
+    no noise stop); basis: float (N, 3, 3) the RNM basis (None: no basis stop).
+    Returns (float32 (N, C) smoothed values, float32 (N, n_guide) the variance carried
+    through the levels). Every result is a convex combination of texels of its own chart
     (no leaks across charts, no new extremes); texels whose guide maps are all 0 (no sampled
-    light) neither change nor contribute. The range stop compares each map's mean RGB
-    relatively, 2|g_i - g_j| / (g_i + g_j) against sigma · decay^level, so a contact shadow or
-    a light's edge stays sharp while differences at the noise level are averaged away.
+    light) or whose chart has fewer than small_chart texels neither change nor contribute.
+    The range stop compares each map's mean RGB relatively, 2|g_i - g_j| / (g_i + g_j) against
+    sigma · decay^level, and against the noise, |g_i - g_j| against noise_stop·sqrt(var_i +
+    var_j), so a contact shadow or a light's edge stays sharp while differences at the noise
+    level are averaged away.
     """
     width, height = int(atlas_size[0]), int(atlas_size[1])
     xy = np.ascontiguousarray(texel_xy, np.int64)
     lut = np.full(width * height, -1, np.int64)
     lut[xy[:, 1] * width + xy[:, 0]] = np.arange(len(xy))
     v = np.array(values, np.float32)                 # a private copy: the levels swap buffers
-    dark = ~np.any(v[:, :3 * n_guide] > 0, axis=1)
-    normal = np.ascontiguousarray(normal, np.float64)
     chart = np.ascontiguousarray(chart, np.int64)
-    out = np.empty_like(v)
+    _, chart_index, chart_size = np.unique(chart, return_inverse=True, return_counts=True)
+    dark = ~np.any(v[:, :3 * n_guide] > 0, axis=1) | (chart_size[chart_index.reshape(-1)] < small_chart)
+    normal = np.ascontiguousarray(normal, np.float64)
+    if basis is None:                                # every texel's basis: the stop never acts
+        basis = np.broadcast_to(np.eye(3), (len(v), 3, 3))
+    basis = np.ascontiguousarray(basis, np.float64)
+    var = (np.full((len(v), n_guide), np.inf) if variance is None
+           else np.array(variance, np.float64).reshape(len(v), n_guide))
+    out, var_out = np.empty_like(v), np.empty_like(var)
     for level in range(levels):
-        _atrous_level(v, n_guide, normal, chart, dark, lut, xy, width, 1 << level,
-                      sigma * decay ** level, power, out)
+        _atrous_level(v, var, n_guide, normal, basis, chart, dark, lut, xy, width, 1 << level,
+                      sigma * decay ** level, power, noise_stop, out, var_out)
         v, out = out, v
-    return v
+        var, var_out = var_out, var
+    return v, var.astype(np.float32)
 
 
-def _smooth_stochastic(stochastic: np.ndarray, samples, chart: np.ndarray) -> np.ndarray:
+def map_stderr(variance: np.ndarray) -> np.ndarray:
+    """(N, 8) float64 standard error of each colour map's RGB sum (the COLOUR_CHANNELS maps in
+    order: dom, b0, b1, b2 per config) from per-channel variances (N, 30) float: the sum of the
+    channels' standard errors (exact for one light colour, an upper bound otherwise)."""
+    se = np.sqrt(np.asarray(variance, np.float64)[:, COLOUR_CHANNELS])
+    return se.reshape(len(se), -1, 3).sum(axis=2)
+
+
+def map_level(level: np.ndarray) -> np.ndarray:
+    """(N, 8) float64 RGB sum of each colour map (as in `map_stderr`) of level (N, 30)."""
+    return np.asarray(level, np.float64)[:, COLOUR_CHANNELS].reshape(len(level), -1, 3).sum(axis=2)
+
+
+def relative(se: np.ndarray, total: np.ndarray) -> np.ndarray:
+    """se / total, both (N, 8) float64; 0 where both are 0, inf where only se is."""
+    return np.divide(se, total, out=np.where(se > 0, np.inf, 0.0), where=total > 0)
+
+
+def _smooth_stochastic(stochastic: np.ndarray, variance: np.ndarray, samples,
+                       chart: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """smooth_charts on a bake's denoised stochastic part (N, 30) float32: its colour maps and
     its dir vectors (weighted by the dom luminance, so a texel's direction counts as much as its
-    light, then renormalised), once per distinct config. samples: jaxlm.baker.types.Samples (normal,
-    texel_xy, atlas_size); chart: int (N,). Returns float32 (N, 30)."""
+    light, then renormalised), once per distinct config, guided by the noise variance (N, 30)
+    of the raw samples. samples: jaxlm.baker.types.Samples (normal, basis, texel_xy,
+    atlas_size); chart: int (N,). Returns float32 (N, 30) and the variance of each colour map's
+    RGB sum carried through the smoothing, float32 (N, 8) (maps as in `map_stderr`)."""
     first = CONFIGS[0]
     distinct = [first] + [c for c in CONFIGS[1:]
                           if not np.array_equal(stochastic[:, config_columns(c)], stochastic[:, config_columns(first)])]
-    columns = []
+    map_var = map_stderr(variance) ** 2                 # (N, 4 per config)
+    columns, guide_var = [], []
     for c in distinct:
         weight = stochastic[:, map_columns(c, "dom")].mean(axis=1, dtype=np.float64)[:, None]
         columns += [stochastic[:, map_columns(c, "dom", "b2")], stochastic[:, map_columns(c, "dir")] * weight]
+        guide_var.append(map_var[:, 4 * CONFIGS.index(c):4 * CONFIGS.index(c) + 4])
     colour = np.concatenate(columns[0::2], axis=1)
     vectors = np.concatenate(columns[1::2], axis=1)
-    smoothed = smooth_charts(np.concatenate([colour, vectors], axis=1), colour.shape[1] // 3,
-                             samples.normal, chart, samples.texel_xy, samples.atlas_size)
+    smoothed, carried = smooth_charts(np.concatenate([colour, vectors], axis=1), colour.shape[1] // 3,
+                                      samples.normal, chart, samples.texel_xy, samples.atlas_size,
+                                      variance=np.concatenate(guide_var, axis=1), basis=samples.basis)
     out = stochastic.copy()
+    out_var = np.empty((len(out), 4 * len(CONFIGS)), np.float32)
     vector_start = colour.shape[1]
     for k, c in enumerate(distinct):
         out[:, map_columns(c, "dom", "b2")] = smoothed[:, 12 * k:12 * k + 12]
         out[:, map_columns(c, "dir")] = unit_or_zero(smoothed[:, vector_start + 3 * k:vector_start + 3 * k + 3])
+        out_var[:, 4 * CONFIGS.index(c):4 * CONFIGS.index(c) + 4] = carried[:, 4 * k:4 * k + 4]
     for c in CONFIGS:
         if c not in distinct:
             out[:, config_columns(c)] = out[:, config_columns(first)]
+            out_var[:, 4 * CONFIGS.index(c):4 * CONFIGS.index(c) + 4] = out_var[:, :4]
+    return out, out_var
+
+
+def clamp_to_noise(denoised: np.ndarray, noisy: np.ndarray, variance: np.ndarray,
+                   k: float = CLAMP_SE) -> np.ndarray:
+    """The colour channels of denoised (N, 30) float32 clamped to noisy ± k·sqrt(variance) and
+    to >= 0 (noisy, variance: (N, 30)); the dir channels as they are. Returns float32 (N, 30)."""
+    out = denoised.copy()
+    x = noisy[:, COLOUR_CHANNELS].astype(np.float64)
+    reach = k * np.sqrt(np.asarray(variance, np.float64)[:, COLOUR_CHANNELS])
+    out[:, COLOUR_CHANNELS] = np.clip(denoised[:, COLOUR_CHANNELS], np.maximum(x - reach, 0.0), x + reach)
     return out
 
 
+def _keep_quiet(denoised: np.ndarray, noisy: np.ndarray, quiet: np.ndarray) -> np.ndarray:
+    """denoised (N, 30) float32 with the maps that are quiet (N, 8) bool (maps as in `map_stderr`)
+    back at their noisy values (N, 30), and with a quiet dom map its config's dir too."""
+    out = denoised.copy()
+    colour = out[:, COLOUR_CHANNELS].reshape(len(out), -1, 3)
+    colour[quiet] = noisy[:, COLOUR_CHANNELS].reshape(len(out), -1, 3)[quiet]
+    out[:, COLOUR_CHANNELS] = colour.reshape(len(out), -1)
+    for ci, c in enumerate(CONFIGS):
+        keep = quiet[:, 4 * ci]
+        out[keep, map_columns(c, "dir")] = noisy[keep, map_columns(c, "dir")]
+    return out
+
+
+@dataclass(frozen=True)
+class NoiseReport:
+    """The estimated noise of each colour map (`map_stderr`'s order, names "hq.dom" ...):
+    median and 90th percentile over lit texels with a measured noise of the relative standard
+    error (NaN where none was: fewer than two rounds), before
+    denoising (from the rounds) and after (carried through the smoothing; OIDN's own reduction
+    not counted, the clamps and kept maps are), float64 (8,) each; kept: share of lit texels per
+    map left as sampled."""
+
+    maps: tuple[str, ...]
+    before: np.ndarray
+    after: np.ndarray
+    kept: np.ndarray
+
+    @classmethod
+    def of(cls, before: np.ndarray, after: np.ndarray, quiet: np.ndarray, lit: np.ndarray) -> "NoiseReport":
+        """From relative standard errors before/after (N, 8), quiet and lit (N, 8) bool."""
+        def stats(rel):                      # NaN where not measured (one round: inf)
+            known = lit & np.isfinite(rel)
+            return np.array([np.percentile(rel[known[:, m], m], [50, 90]) if known[:, m].any()
+                             else (np.nan, np.nan) for m in range(rel.shape[1])])
+        maps = tuple(f"{c}.{m}" for c in CONFIGS for m in ("dom", "b0", "b1", "b2"))
+        kept = np.array([quiet[lit[:, m], m].mean() if lit[:, m].any() else np.nan
+                         for m in range(quiet.shape[1])])
+        return cls(maps, stats(before), stats(after), kept)
+
+    def lines(self) -> list[str]:
+        """One line per map: relative standard error median / p90 before -> after, share kept."""
+        return [f"  {name:<8} rel. s.e. median {b[0]:7.2%}  p90 {b[1]:7.2%}  ->  median {a[0]:7.2%}"
+                f"  p90 {a[1]:7.2%}  ({k:.0%} kept as sampled)"
+                for name, b, a, k in zip(self.maps, self.before, self.after, self.kept)]
+
+
 def denoise_lighting(lighting, samples, *, enabled: bool = True, smooth: bool = True,
-                     progress: bool = True) -> np.ndarray:
-    """The bake's texels with their stochastic part denoised.
+                     progress: bool = True, noise_target: float | None = None) -> np.ndarray:
+    """The bake's texels with their stochastic part denoised, guided by its measured noise.
 
     lighting: jaxlm.baker.lighting.Lighting (texels, delta: the exact part, stochastic: the sampled
-    part or None, both float32 (N, 30)); samples: jaxlm.baker.types.Samples (texel_xy, atlas_size,
-    normal, optional extra["chart"], the chart of each sample). smooth: run `smooth_charts`
-    after OIDN. Returns lighting.texels itself when disabled or nothing was sampled (the
+    part or None, both float32 (N, 30), variance (N, 30) or None: unknown, no noise guidance);
+    samples: jaxlm.baker.types.Samples (texel_xy, atlas_size, normal, basis, optional
+    extra["chart"], the chart of each sample). smooth: run `smooth_charts` after OIDN.
+    noise_target: relative standard error at or below which a map is kept as sampled (None:
+    KEEP_REL_SE). Returns lighting.texels itself when disabled or nothing was sampled (the
     denoiser does not run); else `combine(delta, denoised stochastic)`, float32 (N, 30), and
-    records timings["denoise"] (with its parts "denoise.oidn", "denoise.smooth").
+    records timings["denoise"] (with its parts "denoise.oidn", "denoise.smooth") and
+    lighting.noise (a NoiseReport).
     """
     stochastic = lighting.stochastic
     if not enabled or stochastic is None or not np.any(stochastic[:, COLOUR_CHANNELS]):
@@ -335,18 +471,28 @@ def denoise_lighting(lighting, samples, *, enabled: bool = True, smooth: bool = 
     chart = samples.extra.get("chart")
     if chart is None:
         chart = chart_labels(samples.texel_xy, samples.atlas_size)
+    variance = lighting.variance if lighting.variance is not None else np.full(stochastic.shape, np.inf, np.float32)
     denoised = stochastic.copy()
     denoised[:, COLOUR_CHANNELS] = denoise_atlas(stochastic[:, COLOUR_CHANNELS], samples.texel_xy,
                                                  samples.atlas_size, chart, progress=progress)
+    denoised = clamp_to_noise(denoised, stochastic, variance)
     lighting.timings["denoise.oidn"] = time.perf_counter() - t0
+    carried = map_stderr(variance) ** 2
     if smooth:
-        denoised = _smooth_stochastic(denoised, samples, chart)
+        denoised, carried = _smooth_stochastic(denoised, variance, samples, chart)
+        denoised = clamp_to_noise(denoised, stochastic, variance)
         lighting.timings["denoise.smooth"] = time.perf_counter() - t0 - lighting.timings["denoise.oidn"]
+    level = map_level(lighting.delta.astype(np.float64) + stochastic)   # the texel's light
+    before = relative(map_stderr(variance), level)
+    quiet = before <= (KEEP_REL_SE if noise_target is None else noise_target)
+    denoised = _keep_quiet(denoised, stochastic, quiet)
     # a texel that none of its samples' sampled light reached (under a box, inside a wall)
     # stays black: OIDN would lend it its neighbours' light (on the Cornell box, 162 of 168
     # such texels at 4096 samples)
     dark = ~np.any(stochastic[:, COLOUR_CHANNELS] > 0, axis=1)
     denoised[dark] = stochastic[dark]
     texels = combine(lighting.delta, denoised)
+    after = np.where(quiet, before, relative(np.sqrt(carried.astype(np.float64)), level))
+    lighting.noise = NoiseReport.of(before, after, quiet, level > 0)
     lighting.timings["denoise"] = time.perf_counter() - t0
     return texels

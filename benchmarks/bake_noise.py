@@ -23,7 +23,9 @@ OIDN only).
 The monastery is baked as a crop at the texel density of the full level's 3500² atlas, so its
 charts have their real size: the faces whose centroid lies in the `--crop`-metre (x, z)
 square with the most triangles among those holding at most `--crop-area` m² of surface.
-The Cornell box is baked at `--cornell-res`.
+The Cornell box is baked at `--cornell-res`; `--scenes curved` adds jaxlm.reference.cases'
+curved-object scene (sphere, capsule, torus, cylinder by two walls; sun, point, sky) at
+`--curved-res`. The goals also print the denoiser's share of the bake time (goal <= 30%).
 
 What the denoiser costs against the lighting is measured by benchmarks/denoise_vs_lighting.py
 (the full level's 3500² atlas) and benchmarks/denoise_vs_bake_log.py (a real bake).
@@ -45,6 +47,7 @@ import trimesh
 from scipy import ndimage
 
 from jaxlm.studies.bake_noise import HEADER, SKY, SUN, cornell_gi, format_row, run_scene
+from jaxlm.reference.cases import curved
 from jaxlm.reference.scenes import SHARED_LEVEL
 from jaxlm.studies.data import bench_data
 
@@ -97,8 +100,8 @@ def monastery_crop(texels_per_unit: float, crop: float, max_area: float, folder:
 
 
 def goals(rows: list[dict], ref_samples: int) -> None:
-    """Print the goals: the 64-spp denoised merge reduction >= 80% of the reference's, and
-    |bias - 1| <= 2% on every denoised row."""
+    """Print the goals: the 64-spp denoised merge reduction >= 80% of the reference's,
+    denoising <= 30% of the bake time, and |bias - 1| <= 2% on every denoised row."""
     print("\ngoals:")
     for name in sorted({r["scene"] for r in rows}):
         mine = [r for r in rows if r["scene"] == name]
@@ -110,6 +113,10 @@ def goals(rows: list[dict], ref_samples: int) -> None:
                 print(f"  {name}: merge at 64 spp denoised {100 * at64['merge']:.1f}% = "
                       f"{100 * share:.0f}% of {ref_samples} spp {'denoised' if dn else 'raw'} "
                       f"{100 * ref['merge']:.1f}% (goal >= 80%: {'met' if share >= 0.8 else 'NOT met'})")
+        shares = [r["denoise_s"] / r["bake_s"] for r in mine if r["denoise"] and r["bake_s"] > 0]
+        if shares:
+            print(f"  {name}: denoising takes up to {100 * max(shares):.0f}% of the bake time "
+                  f"(goal <= 30%: {'met' if max(shares) <= 0.3 else 'NOT met'})")
         biases = [r["bias"] for r in mine if r["denoise"] and r["bias"] is not None]
         if biases:
             worst = max(abs(b - 1) for b in biases)
@@ -119,10 +126,13 @@ def goals(rows: list[dict], ref_samples: int) -> None:
 
 def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--scenes", nargs="+", default=["cornell", "monastery"], choices=["cornell", "monastery"])
+    p.add_argument("--scenes", nargs="+", default=["cornell", "monastery"],
+                   choices=["cornell", "monastery", "curved"])
     p.add_argument("--samples", type=int, nargs="+", default=[16, 64, 256, 1024])
     p.add_argument("--ref-samples", type=int, default=4096, help="the undenoised reference bake")
     p.add_argument("--cornell-res", type=int, default=128)
+    p.add_argument("--curved-res", type=int, default=96,
+                   help="resolution of jaxlm.reference.cases' curved-object scene")
     p.add_argument("--crop", type=float, default=10.0, help="monastery crop side, metres")
     p.add_argument("--crop-area", type=float, default=450.0,
                    help="most surface (m²) the crop may hold: its cost")
@@ -133,7 +143,8 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--json", type=Path, help="also write the rows here")
     args = p.parse_args(argv)
 
-    scenes = {"cornell": lambda: cornell_gi(args.cornell_res)}
+    scenes = {"cornell": lambda: cornell_gi(args.cornell_res),
+              "curved": lambda: curved(resolution=args.curved_res)}
     if "monastery" in args.scenes:
         t0 = time.perf_counter()
         level = monastery_texels_per_unit(3500)

@@ -108,13 +108,14 @@ def cached_light(name: str, scene, tracer, samples, spp: int, seed: int, cache_d
     path = Path(cache_dir) / f"{name}_{spp}spp_seed{seed}_{key.hexdigest()[:16]}.npz"
     if path.exists():
         z = np.load(path)
-        delta, stochastic = z["delta"], z["stochastic"]
+        delta, stochastic, variance = z["delta"], z["stochastic"], z["variance"]
         print(f"  {spp} spp seed {seed}: cached in {path}", flush=True)
         return Lighting(texels=combine(delta, stochastic), delta=delta, stochastic=stochastic,
-                        rays={}, culled={}, plan=make_plan(scene)), float(z["seconds"])
+                        rays={}, culled={}, plan=make_plan(scene), variance=variance), float(z["seconds"])
     lighting, seconds = light(scene, tracer, samples, spp, seed)
     path.parent.mkdir(parents=True, exist_ok=True)
-    np.savez(path, delta=lighting.delta, stochastic=lighting.stochastic, seconds=seconds)
+    np.savez(path, delta=lighting.delta, stochastic=lighting.stochastic, variance=lighting.variance,
+             seconds=seconds)
     return lighting, seconds
 
 

@@ -121,16 +121,23 @@ def test_bad_input_raises(bad, message):
         dn.denoise_atlas(bad(mc_noise(np.ones(len(xy)), 0.2, seed=7)), xy, (128, 128))
 
 
-def lighting_of(exact, stochastic):
+def lighting_of(exact, stochastic, stderr=0.05):
+    """A stand-in Lighting whose stochastic channels have standard error `stderr`."""
     exact, stochastic = exact.astype(np.float32), stochastic.astype(np.float32)
     return SimpleNamespace(texels=combine(exact, stochastic), delta=exact, stochastic=stochastic,
-                           timings={})
+                           timings={}, variance=np.full(stochastic.shape, stderr ** 2, np.float32))
+
+
+def flat_samples(xy):
+    """Stand-in Samples of a flat atlas: normals +z, one RNM basis."""
+    basis = np.broadcast_to(np.eye(3), (len(xy), 3, 3))
+    return SimpleNamespace(texel_xy=xy, atlas_size=(128, 128), extra={},
+                           normal=np.tile([0.0, 0.0, 1.0], (len(xy), 1)), basis=basis)
 
 
 def test_denoise_lighting_keeps_exact_part_and_directions():
     xy, _ = atlas((8, 72, 8, 72))
-    samples = SimpleNamespace(texel_xy=xy, atlas_size=(128, 128), extra={},
-                              normal=np.tile([0.0, 0.0, 1.0], (len(xy), 1)))
+    samples = flat_samples(xy)
     n = len(xy)
     exact = np.zeros((n, 30), np.float32)
     sharp = np.where(xy[:, 0] < 40, 3.0, 0.0)                 # a hard delta-light shadow edge
@@ -153,8 +160,7 @@ def test_denoise_lighting_keeps_exact_part_and_directions():
 
 def test_texels_no_sampled_light_reached_stay_black_inside_a_lit_chart():
     xy, _ = atlas((8, 72, 8, 72))
-    samples = SimpleNamespace(texel_xy=xy, atlas_size=(128, 128), extra={},
-                              normal=np.tile([0.0, 0.0, 1.0], (len(xy), 1)))
+    samples = flat_samples(xy)
     n = len(xy)
     colour = [c for c, name in enumerate(CHANNELS) if ".dir." not in name]
     stochastic = np.zeros((n, 30), np.float32)

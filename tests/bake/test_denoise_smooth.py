@@ -13,8 +13,9 @@ def flat_normals(n):
 
 
 def smooth(values, xy, chart, n_guide=1, normal=None, **kw):
+    """smooth_charts' values (its carried variance dropped)."""
     normal = flat_normals(len(xy)) if normal is None else normal
-    return dn.smooth_charts(values, n_guide, normal, chart, xy, (128, 128), **kw)
+    return dn.smooth_charts(values, n_guide, normal, chart, xy, (128, 128), **kw)[0]
 
 
 def test_charts_side_by_side_do_not_mix():
@@ -78,3 +79,16 @@ def test_same_bytes_on_any_thread_count():
     finally:
         numba.set_num_threads(threads)
     assert first.tobytes() == again.tobytes()
+
+
+def test_the_basis_stop_keeps_differently_turned_bases_apart():
+    # one flat chart whose RNM basis turns by 90 degrees about the normal at x = 64 (a texture
+    # seam): its b_k maps mean other directions there, so with the range stop off only the
+    # basis keeps the halves apart
+    xy, box = atlas((4, 124, 4, 124))
+    basis = np.broadcast_to(np.eye(3), (len(xy), 3, 3)).copy()
+    turned = xy[:, 0] >= 64
+    basis[turned] = basis[turned][:, :, [1, 0, 2]] * [-1, 1, 1]
+    values = np.where(turned, 2.0, 1.0)[:, None].repeat(3, 1).astype(np.float32)
+    np.testing.assert_allclose(smooth(values, xy, box, sigma=1e9, basis=basis), values, rtol=1e-6)
+    assert not np.allclose(smooth(values, xy, box, sigma=1e9), values, rtol=1e-3)

@@ -1,0 +1,62 @@
+"""Noise-guided denoising (issue 15): the lighting stage's per-texel noise estimate, the
+denoiser's clamps and kept maps, the noise report, and the same bytes on any thread count."""
+
+import numba
+import numpy as np
+import pytest
+
+from jaxlm.baker import denoise as dn
+from jaxlm.contracts.channels import CHANNELS
+
+from test_denoise import atlas, flat_samples, lighting_of, mc_noise
+
+COLOUR = [c for c, name in enumerate(CHANNELS) if ".dir." not in name]
+
+
+def curved_bake(threads=None, **settings):
+    """bake_scene of jaxlm.reference.cases' curved-object scene at resolution 40."""
+    from jaxlm.baker.bake import bake_scene
+    from jaxlm.baker.scene import scene_from_dict
+    from jaxlm.reference.cases import curved
+
+    d, base = curved(resolution=40, samples=64, **settings)
+    return bake_scene(scene_from_dict(d, base), progress=False, log=None, threads=threads)
+
+
+def test_estimated_noise_matches_the_spread_between_two_seeds():
+    a, b = (curved_bake(seed=seed, denoise=False).lighting for seed in (0, 1))
+    diff = (a.stochastic[:, COLOUR].astype(np.float64) - b.stochastic[:, COLOUR]) ** 2
+    predicted = a.variance[:, COLOUR].astype(np.float64) + b.variance[:, COLOUR]
+    lit = (a.stochastic[:, COLOUR] > 0) & (b.stochastic[:, COLOUR] > 0)
+    ratio = np.sqrt(diff[lit].mean() / predicted[lit].mean())
+    assert 0.7 <= ratio <= 1.4, ratio          # the RMS spread the estimate predicts, +-40%
+
+
+def test_denoised_values_stay_within_their_noise_and_quiet_maps_are_kept():
+    xy, _ = atlas((8, 72, 8, 72))
+    n = len(xy)
+    stochastic = np.zeros((n, 30), np.float32)
+    stochastic[:, COLOUR] = mc_noise(np.ones(n), 0.05, seed=11, channels=len(COLOUR))
+    noisy = lighting_of(np.zeros((n, 30)), stochastic, stderr=0.05)
+    texels = dn.denoise_lighting(noisy, flat_samples(xy), progress=False)
+    reach = dn.CLAMP_SE * 0.05 * (1 + 1e-6)
+    assert np.all(np.abs(texels[:, COLOUR] - stochastic[:, COLOUR]) <= reach)
+    assert np.std(texels[:, COLOUR]) < np.std(stochastic[:, COLOUR]) / 2     # still denoised
+    quiet = lighting_of(np.zeros((n, 30)), stochastic, stderr=0.002)        # 0.2% < 1%: kept
+    assert np.array_equal(dn.denoise_lighting(quiet, flat_samples(xy), progress=False), quiet.texels)
+    assert np.all(quiet.noise.kept == 1.0) and np.all(noisy.noise.kept == 0.0)
+
+
+def test_the_bake_reports_its_noise_and_gives_the_same_bytes_on_any_thread_count():
+    threads = numba.get_num_threads()
+    try:
+        numba.set_num_threads(1)
+        one = curved_bake(threads=1)
+    finally:
+        numba.set_num_threads(threads)
+    two = curved_bake(threads=2)
+    assert one.texels.tobytes() == two.texels.tobytes()
+    report = two.noise
+    assert report is not None and len(report.maps) == 8 and len(report.lines()) == 8
+    before, after = report.before[:, 0], report.after[:, 0]        # medians per map
+    assert np.all(np.isfinite(before)) and np.all(after <= before) and np.all(before > 0)

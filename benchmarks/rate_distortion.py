@@ -16,14 +16,22 @@ For each residency case, each optimized point is set against the reduced-resolut
 curve at the same bytes (interpolated in log bytes): the ratio of render errors (< 1 wins).
 
   flock /tmp/jaxlm-heavy.lock python -m benchmarks.rate_distortion --cornell 256
-  flock /tmp/jaxlm-heavy.lock python -m benchmarks.rate_distortion --baked .bench_data/monastery_512.npz
+  flock /tmp/jaxlm-heavy.lock python -m benchmarks.rate_distortion --monastery 512
+  flock /tmp/jaxlm-heavy.lock python -m benchmarks.rate_distortion --baked some_baked.npz
+
+--monastery SIZE reads the benchmark data's monastery_SIZE.npz (`python -m benchmarks.data
+--sizes SIZE` makes it) and bakes the reduced resolutions now; --baked has no reduced bakes.
+Caveat: the reference is the full-resolution bake itself, so its sampling noise counts as
+error for every other bake (the reduced ones) but not for outputs made from it.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -133,9 +141,19 @@ def run(full: Baked, bake_at, cameras) -> list:
     return rows
 
 
+def reduced_monastery(bake_monastery, size: int, side: float) -> Baked:
+    """The monastery baked now at (side·size)² (benchmarks.data.bake_monastery), in memory."""
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "baked.npz"
+        bake_monastery(round(size * side), path)
+        return Baked.load(path)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--cornell", type=int, metavar="RES", help="bake the Cornell box at RES² (and at SIDES of it)")
+    parser.add_argument("--monastery", type=int, metavar="SIZE",
+                        help="the benchmark data's monastery bake at SIZE² (and bakes at SIDES of it)")
     parser.add_argument("--baked", help="a baked.npz (no reduced-resolution bakes: identity at full res only)")
     parser.add_argument("--json", help="also write the rows here")
     args = parser.parse_args()
@@ -144,6 +162,14 @@ def main() -> None:
 
         full, cameras = bake_cornell(args.cornell), CORNELL_CAMERAS
         bake_at = lambda side: bake_cornell(max(8, round(args.cornell * side)))
+    elif args.monastery:
+        from benchmarks.data import bake_monastery
+        from jaxlm.studies.data import missing_bake, monastery_bake
+
+        if not monastery_bake(args.monastery).exists():
+            raise SystemExit(missing_bake(args.monastery))
+        full = Baked.load(monastery_bake(args.monastery))
+        cameras, bake_at = (default_camera(full, SIZE),), lambda side: reduced_monastery(bake_monastery, args.monastery, side)
     else:
         full = Baked.load(args.baked)
         cameras, bake_at = (default_camera(full, SIZE),), None

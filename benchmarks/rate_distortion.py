@@ -36,6 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from jaxlm.contracts.baked import Baked
+from jaxlm.contracts.errors import JaxlmError
 from jaxlm.pipeline import optimize
 from jaxlm.rendering import (BASIS_MAPS, Camera, default_camera, hit_lighting, sample_baked,
                              sample_optimized, trace_view)
@@ -135,7 +136,12 @@ def run(full: Baked, bake_at, cameras) -> list:
     rows = [point("identity full", full, reference, cameras, layout="identity")]
     if bake_at is not None:
         for side in SIDES:
-            rows.append(point(f"identity x{side}", bake_at(side), reference, cameras, layout="identity"))
+            try:
+                reduced = bake_at(side)
+            except JaxlmError as e:   # e.g. more charts than a small atlas holds
+                print(f"identity x{side}: no bake ({e})")
+                continue
+            rows.append(point(f"identity x{side}", reduced, reference, cameras, layout="identity"))
     for eps in EPS:
         rows.append(point(f"optimized eps {100 * eps:g}%", full, reference, cameras, eps=eps, fallback=False))
     return rows

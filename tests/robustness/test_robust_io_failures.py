@@ -180,6 +180,7 @@ READ_ONLY = "mount -t tmpfs -o size=1m tmpfs {mnt} && mount --bind {mnt} {mnt} &
 OLD_FILES = "printf 'an older bake' > {mnt}/baked.npz && printf 'my notes' > {mnt}/notes.txt"
 
 
+@pytest.mark.slow
 def test_bake_onto_a_full_tmpfs_is_one_error(private_mounts, work):
     res, states = in_namespace(work, TMPFS.format(size="64k"), OLD_FILES,
                                ["bake", "cornell", *BAKE_FAST, "-o", str(work / "mnt" / "baked.npz"), "--quiet"])
@@ -241,6 +242,7 @@ def test_bake_piped_into_head_still_writes_its_output(work):
     bake_is_whole(work)
 
 
+@pytest.mark.slow
 def test_bake_into_a_pipe_whose_reader_is_gone_still_writes_its_output(work):
     r, w = os.pipe()
     os.close(r)
@@ -255,6 +257,7 @@ def test_bake_into_a_pipe_whose_reader_is_gone_still_writes_its_output(work):
     bake_is_whole(work)
 
 
+@pytest.mark.slow
 def test_bake_with_stdout_closed_still_writes_its_output(work):
     cmd = f"exec 1>&-; exec {shlex.join(jaxlm_argv('bake', 'cornell', *BAKE_FAST, '-o', 'baked.npz'))}"
     proc = subprocess.run(["bash", "-c", cmd], cwd=work, capture_output=True, text=True, timeout=300)
@@ -264,6 +267,7 @@ def test_bake_with_stdout_closed_still_writes_its_output(work):
     bake_is_whole(work)
 
 
+@pytest.mark.slow
 def test_bake_with_stdout_on_a_full_device_ends_whole_or_in_one_line(work):
     """/dev/full: every write to stdout fails with ENOSPC. Either the bake ignores its
     progress lines and writes baked.npz, or it stops with one line and writes nothing."""

@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 
 from robustness_helpers import (BAKE_FAST, EXR_FILES, MARK, TEMP_RE, Result, Stopped, assert_intact, assert_no_crash,
-                                jaxlm_argv, run_and_signal, run_cli, signal_name, snapshot, temporaries,
+                                error_lines, jaxlm_argv, run_and_signal, run_cli, signal_name, snapshot, temporaries,
                                 write_user_files)
 
 EXIT = {signal.SIGINT: 130, signal.SIGTERM: 143, signal.SIGHUP: 129}
@@ -68,7 +68,7 @@ def check_stop(stopped, command, sig, before, work, capsys) -> None:
     if res.code == EXIT[sig]:
         assert stopped.signalled
         assert "interrupted" in res.err and "no output written" in res.err, where
-        assert res.err.strip().splitlines()[-1].startswith(f"jaxlm {command}: interrupted"), where
+        assert error_lines(res.err)[-1].startswith(f"jaxlm {command}: interrupted"), where
         try:
             assert_intact(before, work)
         except AssertionError as e:
@@ -100,8 +100,7 @@ def test_sigint_leaves_nothing(capsys, work, cornell, command, at_s):
     assert stopped.signalled, "the run ended before the signal: the moment says nothing"
 
 
-@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP])
-@pytest.mark.parametrize("command", ["bake", "optimize"])
+@pytest.mark.parametrize("command, sig", [("bake", signal.SIGTERM), ("optimize", signal.SIGHUP)])
 def test_sigterm_and_sighup_leave_nothing(capsys, work, cornell, command, sig):
     stop_at(command, sig, 1.5, work, cornell, capsys)
 

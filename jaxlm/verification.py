@@ -106,7 +106,7 @@ def verify(baked: Baked | str | os.PathLike, out_dir: str | os.PathLike) -> list
         return [str(e)]
     try:
         report = json.loads((out / "report.json").read_text())
-    except (OSError, ValueError) as e:
+    except (OSError, ValueError, RecursionError) as e:
         return [f"{out / 'report.json'}: unreadable ({e})"]
     if not isinstance(report, dict):
         return [f"{out / 'report.json'}: expected a JSON object"]
@@ -119,6 +119,10 @@ def verify(baked: Baked | str | os.PathLike, out_dir: str | os.PathLike) -> list
         problems.append("optimized.npz: merged must be finite float32")
     if (size % 4).any() or (size < 4).any():
         return problems + [f"optimized.npz: atlas_size {size.tolist()} is not a positive multiple of 4"]
+    problems += [f"optimized.npz: '{k}' must be a float, got {opt[k].dtype}" for k in ("eps", "abs_tol")
+                 if not np.issubdtype(opt[k].dtype, np.floating)]
+    problems += [f"report.json: {k} is {report.get(k)!r}, optimized.npz holds {float(opt[k])}" for k in ("eps", "abs_tol")
+                 if np.issubdtype(opt[k].dtype, np.floating) and not _close(float(opt[k]), report.get(k))]
     if report.get("N") != n or report.get("M") != len(merged):
         problems.append(f"report.json: N, M = {report.get('N')}, {report.get('M')}; files hold {n}, {len(merged)}")
     try:

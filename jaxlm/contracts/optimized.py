@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from jaxlm.contracts.arrays import fill_index
-from jaxlm.contracts.channels import TEXTURES, is_direction
+from jaxlm.contracts.channels import N_CHANNELS, TEXTURES, is_direction
 from jaxlm.contracts.dds import (EncodedTexture, decode_dds, dds_bytes, read_dds, read_indirection, write_dds,
                                  write_indirection)
 from jaxlm.contracts.errors import JaxlmError
@@ -105,13 +105,16 @@ class Optimized:
     def load(cls, out_dir: str | os.PathLike) -> "Optimized":
         """Read and validate an OUT/ folder; JaxlmError naming the file and the problem."""
         out = Path(out_dir)
-        data = load_npz(out / "optimized.npz", {"group": (None,), "merged": (None, None), "remap_xy": (None, 2),
+        data = load_npz(out / "optimized.npz", {"group": (None,), "merged": (None, N_CHANNELS), "remap_xy": (None, 2),
                                                 "atlas_size": (2,), "eps": (), "abs_tol": ()})
+        for key in ("eps", "abs_tol"):
+            if not np.issubdtype(data[key].dtype, np.floating):
+                raise JaxlmError(f"{out / 'optimized.npz'}: '{key}' must be a float, got {data[key].dtype}")
         merged = Merged(data["group"], data["merged"], float(data["eps"]), float(data["abs_tol"]),
                         source=str(out / "optimized.npz"))
         try:
             report = json.loads((out / "report.json").read_text())
-        except (OSError, ValueError) as e:
+        except (OSError, ValueError, RecursionError) as e:
             raise JaxlmError(f"{out / 'report.json'}: unreadable ({e})") from None
         if not isinstance(report, dict):
             raise JaxlmError(f"{out / 'report.json'}: expected a JSON object")

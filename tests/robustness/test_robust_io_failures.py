@@ -46,6 +46,7 @@ def check_writers(results, command: str) -> None:
     assert any(res.code == 0 for res in results), "\n\n".join(map(str, results))
 
 
+@pytest.mark.slow     # two optimize subprocesses: ~25 s of both cores
 def test_two_optimize_runs_into_one_out(capsys, work, cornell):
     cornell.copy_baked(work / "baked.npz")
     cornell.copy_out(work / "out")

@@ -27,6 +27,7 @@ from scipy.stats import chi2
 from tqdm import tqdm
 
 from jaxlm.baker.plan import make_plan
+from jaxlm.baker.sampling import round_seed
 from jaxlm.baker.types import Samples, Scene
 from jaxlm.contracts.arrays import unit_or_zero
 from jaxlm.contracts.channels import CONFIGS, map_columns
@@ -123,12 +124,6 @@ def sample_adaptively(estimate_round: Callable[[np.ndarray, int, int], np.ndarra
     variance = np.divide(m2, dof[:, None], out=np.full_like(m2, np.inf), where=dof[:, None] > 0)
     return AdaptiveResult(mean.astype(np.float32), spp.astype(np.int32), rel_se.astype(np.float32),
                           rounds, variance.astype(np.float32))
-
-
-def round_seed(seed: int, round_: int) -> int:
-    """An independent seed per round: rounds are independent randomised-QMC replicates, which
-    is what makes the spread of their means a valid error estimate."""
-    return int(np.random.SeedSequence([int(seed), int(round_)]).generate_state(1)[0] >> 1)
 
 
 def compute_lighting_adaptive(scene: Scene, samples: Samples, *, noise_target: float,

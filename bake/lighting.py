@@ -29,10 +29,10 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from jaxlm.baker import kernels
-from jaxlm.baker.adaptive import round_seed
 from jaxlm.baker.direct import DeltaLights, delta_chunk, sampled_chunk
 from jaxlm.baker.indirect import indirect_chunk
 from jaxlm.baker.plan import Plan, make_plan
+from jaxlm.baker.sampling import round_seed
 from jaxlm.baker.trace import Tracer
 from jaxlm.baker.types import Samples, Scene
 from jaxlm.contracts.arrays import unit_or_zero

@@ -47,6 +47,12 @@ def kronecker_steps(dims: int) -> np.ndarray:
     return 1.0 / phi ** np.arange(1, dims + 1)
 
 
+def round_seed(seed: int, round_: int) -> int:
+    """An independent seed per round: rounds are independent randomised-QMC replicates, which
+    is what makes the spread of their means a valid error estimate."""
+    return int(np.random.SeedSequence([int(seed), int(round_)]).generate_state(1)[0] >> 1)
+
+
 def stratified(seed: int, stream: str, texel: np.ndarray, samples: int,
                dims: int = 2) -> np.ndarray:
     """(m, samples, dims) float64 in [0, 1): the R_d lattice shifted at random per texel."""

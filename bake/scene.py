@@ -102,9 +102,10 @@ def load_scene(path_or_name: str | Path) -> Scene:
     except (OSError, UnicodeDecodeError) as e:
         raise JaxlmError(f"{path}: cannot read ({e})") from None
     try:
-        return scene_from_dict(d, base_dir=path.parent)
+        scene = scene_from_dict(d, base_dir=path.parent)
     except JaxlmError as e:
         raise JaxlmError(f"{path}: {e}") from None
+    return dataclasses.replace(scene, sources=(str(path), *scene.sources))
 
 
 def with_settings(scene: Scene, **overrides: Any) -> Scene:
@@ -423,4 +424,5 @@ def scene_from_dict(d: Any, base_dir: Path | str) -> Scene:
     return Scene(vertices=soup["vertices"], faces=soup["faces"], albedo=soup["albedo"],
                  tex_uv=soup["tex_uv"] if has_uv else None, lights=lights, settings=settings,
                  source_json=json.dumps(canonical), corner_normals=soup["corner_normals"],
+                 sources=tuple(str(base_dir / m["path"]) for m in meshes if "path" in m),
                  face_light=soup["face_light"])

@@ -58,6 +58,8 @@ class Scene:
         a face is, -1 for ordinary faces. Rect lights are surfaces too (as in Mitsuba): they
         occlude and reflect with their albedo; emission is accounted by light sampling.
     name: the built-in scene's name (e.g. "cornell"), "" for a scene or mesh file.
+    sources: the files the scene was read from (its JSON, its mesh files), which a bake must
+        never overwrite.
     """
 
     vertices: np.ndarray
@@ -70,6 +72,7 @@ class Scene:
     corner_normals: np.ndarray | None = None
     face_light: np.ndarray | None = None
     name: str = ""
+    sources: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)

@@ -50,15 +50,14 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
     from jaxlm.baker.bake import bake
     from jaxlm.baker.io import check_bake_outputs, write_baked
+    from jaxlm.baker.scene import load_scene
     from jaxlm.cli import echo
 
-    check_bake_outputs(args.output, args.exr, inputs=[args.scene] if Path(args.scene).exists() else [],
-                       force=args.force)
-    baked = bake(args.scene, progress=not args.quiet, threads=args.threads, log=None if args.quiet else echo,
+    scene = load_scene(args.scene)
+    check_bake_outputs(args.output, args.exr, inputs=scene.sources, force=args.force)
+    baked = bake(scene, progress=not args.quiet, threads=args.threads, log=None if args.quiet else echo,
                  resolution=args.resolution, texels_per_unit=args.texels_per_unit, samples=args.samples,
                  bounces=args.bounces, seed=args.seed, denoise=args.denoise, noise_target=args.noise_target)
     write_baked(args.output, baked, exr_dir=args.exr, force=args.force)

@@ -65,7 +65,10 @@ def write_exr_maps(folder: str | Path, baked: Baked) -> list[Path]:
                 image = np.ascontiguousarray(baked.texels[:, map_columns(config, name)][fill], dtype=np.float32)
             path = folder / f"{config}_{name}.exr"
             header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
-            with OpenEXR.File(header, {"RGB": image}) as f:
-                f.write(str(path))
+            try:
+                with OpenEXR.File(header, {"RGB": image}) as f:
+                    f.write(str(path))
+            except RuntimeError as e:   # OpenEXR reports a full disk or a size limit this way
+                raise JaxlmError(f"--exr: cannot write {path.name} ({e})") from None
             written.append(path)
     return written

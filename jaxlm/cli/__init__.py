@@ -57,12 +57,19 @@ def _one_jax_device_per_core() -> None:
 
 
 def echo(line: str) -> None:
-    """print for the commands' progress lines: a closed stdout (`| head -1`) does not stop
-    the run, whose output still gets written."""
+    """print for the commands' progress lines (clear of tqdm's bars): a closed stdout
+    (`| head -1`) does not stop the run, whose output still gets written."""
+    from tqdm.auto import tqdm
+
+    if sys.stdout is None:          # started with stdout closed
+        return
     try:
-        print(line, flush=True)
+        tqdm.write(line)
+        sys.stdout.flush()
     except BrokenPipeError:
         _quiet_broken_pipe()
+    except OSError:                 # stdout on a full device: the progress lines are lost, not the run
+        pass
 
 
 def _quiet_broken_pipe() -> None:
@@ -73,19 +80,33 @@ def _quiet_broken_pipe() -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The `jaxlm` command; argv None: this process is the command (it exits after main)."""
+    exiting = argv is None
     argv = sys.argv[1:] if argv is None else argv
-    if stops.begin():
-        return _interrupted(argv[0] if argv else "")
-    _one_jax_device_per_core()
-    # Import only the subcommand that runs: some modules use JAX at import, and
-    # `jaxlm merge --coordinator` must start jax.distributed before anything uses JAX.
+    command = argv[0] if argv else ""
     try:
-        args = build_parser(argv[0] if argv and argv[0] in SUBCOMMANDS else None).parse_args(argv)
-        return _run(args)
+        if stops.begin():          # a stop came while jaxlm loaded
+            code = _interrupted(command)
+        else:
+            _one_jax_device_per_core()
+            # Import only the subcommand that runs: some modules use JAX at import, and
+            # `jaxlm merge --coordinator` must start jax.distributed before anything uses JAX.
+            args = build_parser(command if command in SUBCOMMANDS else None).parse_args(argv)
+            code = _run(args)
     except KeyboardInterrupt:
-        return _interrupted(argv[0] if argv else "")
+        code = _interrupted(command)
     finally:
-        stops.finish()
+        stops.finish(exiting)
+    if exiting and stops.received:
+        # An interrupted run has cleaned up; leave now. Python's own shutdown would run with
+        # JAX/XLA and numba threads cut off mid-work (seen: exit -11 after the message).
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except OSError:
+                pass
+        os._exit(code)
+    return code
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -95,9 +116,13 @@ def _run(args: argparse.Namespace) -> int:
     except JaxlmError as e:
         print(f"jaxlm {args.command}: error: {e}", file=sys.stderr)
         return 2
-    except BrokenPipeError:
+    except BrokenPipeError:   # a print that did not go through echo: the run did not finish
         _quiet_broken_pipe()
-        return _interrupted(args.command) if stops.received else 0
+        if stops.received:
+            return _interrupted(args.command)
+        print(f"jaxlm {args.command}: error: the output pipe closed; the run stopped, no output written",
+              file=sys.stderr)
+        return 2
     except OSError as e:
         print(f"jaxlm {args.command}: error: {e.strerror or e}"
               + (f": {e.filename}" if e.filename else ""), file=sys.stderr)

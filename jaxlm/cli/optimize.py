@@ -35,7 +35,8 @@ def run(args) -> int:
     from jaxlm.cli import echo
 
     optimized = optimize_file(args.baked, args.out, eps=args.eps, abs_tol=args.abs_tol, method=args.method,
-                              layout=args.layout, seed=args.seed, progress=not args.quiet, force=args.force)
+                              layout=args.layout, seed=args.seed, progress=not args.quiet, force=args.force,
+                              log=None if args.quiet else echo)
     if not args.quiet:
         echo(f"jaxlm optimize: wrote {args.out}: {bytes_summary(optimized.report['bytes'])}")
     return 0

@@ -1,9 +1,9 @@
 """SIGINT, SIGTERM and SIGHUP end a `jaxlm` run with 128 + the signal and no output.
 
 `install()` runs as the CLI is imported, before numpy or JAX load, so no moment of a run
-sees Python's default Ctrl-C (a traceback) or JAX's. A signal that lands where Python would
-swallow the KeyboardInterrupt and print "Exception ignored" (a garbage-collection callback,
-a __del__) is delivered again 50 ms later; and the stop request it records keeps any output
+sees Python's default Ctrl-C (a traceback) or JAX's. A signal that lands where a
+KeyboardInterrupt would do harm (a garbage-collection callback or a __del__, which would
+swallow it; an import, which it would leave half-initialised) is delivered again 50 ms later; and the stop request it records keeps any output
 from being committed in the meantime.
 """
 
@@ -22,10 +22,13 @@ _armed = False             # False while jaxlm loads: a signal is recorded, main
 
 
 def _cannot_raise_here(frame) -> bool:
-    """Whether a signal arrived inside a garbage-collection callback or a __del__."""
+    """Whether a signal arrived where a KeyboardInterrupt would do harm: inside a garbage-
+    collection callback or a __del__ (it would be swallowed, "Exception ignored"), or inside
+    an import (a C extension cut off mid-initialisation breaks every later import of it)."""
     callbacks = {getattr(cb, "__code__", None) for cb in gc.callbacks}
     while frame is not None:
-        if frame.f_code.co_name == "__del__" or frame.f_code in callbacks:
+        code = frame.f_code
+        if code.co_name == "__del__" or code in callbacks or code.co_filename.startswith("<frozen importlib"):
             return True
         frame = frame.f_back
     return False
@@ -65,10 +68,15 @@ def begin() -> bool:
     return bool(received)
 
 
-def finish() -> None:
-    """The run is over: a signal still on its way (a redelivery) is only recorded."""
+def finish(exiting: bool) -> None:
+    """The run is over: a signal still on its way (a redelivery, a second Ctrl-C) is only
+    recorded; and when the process is about to exit, ignored, since Python's shutdown puts
+    the default handlers back (a late Ctrl-C would then kill it with a traceback-free -2)."""
     global _armed
     _armed = False
+    if exiting and threading.current_thread() is threading.main_thread():
+        for sig in STOP_SIGNALS:
+            signal.signal(sig, signal.SIG_IGN)
 
 
 def exit_code() -> int:

@@ -21,7 +21,7 @@ from typing import Iterator, Mapping
 import numpy as np
 
 from jaxlm.contracts.errors import JaxlmError
-from jaxlm.contracts.interrupts import commit
+from jaxlm.contracts.interrupts import commit, held
 
 _UMASK = os.umask(0)
 os.umask(_UMASK)
@@ -33,6 +33,11 @@ _RENAME_EXCHANGE = 2
 def _temp_name(path: Path) -> str:
     """Prefix of this process's temporary names beside `path`: .NAME.jaxlm-PID-"""
     return f".{path.name}.jaxlm-{os.getpid()}-"
+
+
+def _is_temporary(folder: Path) -> bool:
+    """Whether `folder` is (inside) a jaxlm temporary: files written there are not outputs yet."""
+    return any(".jaxlm-" in part and part.endswith(".tmp") for part in folder.parts)
 
 
 def _stale_temps(path: Path) -> list[Path]:
@@ -137,9 +142,10 @@ def check_output(path: str | os.PathLike, *, inputs=(), kind: str | None = None,
     if not parent.is_dir():
         raise JaxlmError(f"{what} {raw}: {parent} is not a folder")
     try:   # a real write: permissions alone say nothing for root or read-only file systems
-        fd, probe = tempfile.mkstemp(prefix=_temp_name(out), suffix=".tmp", dir=parent)
-        os.close(fd)
-        os.unlink(probe)
+        with held():
+            fd, probe = tempfile.mkstemp(prefix=_temp_name(out), suffix=".tmp", dir=parent)
+            os.close(fd)
+            os.unlink(probe)
     except OSError as e:
         raise JaxlmError(f"{what} {raw}: cannot write in {parent} ({e.strerror})") from None
     for stale in _stale_temps(out):
@@ -173,16 +179,20 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=_temp_name(path), suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    tmp = Path(tmp)
-    tmp.chmod(0o666 & ~_UMASK)  # mkstemp makes 0600; outputs get the usual permissions
+    tmp = None
     try:
+        with held():   # a signal lands before the temporary exists or after `tmp` names it
+            fd, name = tempfile.mkstemp(prefix=_temp_name(path), suffix=".tmp", dir=path.parent)
+            os.close(fd)
+            tmp = Path(name)
+        tmp.chmod(0o666 & ~_UMASK)  # mkstemp makes 0600; outputs get the usual permissions
         yield tmp
-        with commit(path):
+        with commit(path, record=not _is_temporary(path.parent)):
             os.replace(tmp, path)
     finally:
-        tmp.unlink(missing_ok=True)
+        if tmp is not None:
+            with held():
+                tmp.unlink(missing_ok=True)
 
 
 @contextlib.contextmanager
@@ -195,9 +205,11 @@ def atomic_dir(path: str | os.PathLike, kind: str) -> Iterator[Path]:
     destination first (check_output)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=_temp_name(path), suffix=".tmp", dir=path.parent))
-    tmp.chmod(0o777 & ~_UMASK)  # mkdtemp makes 0700; outputs get the usual permissions
+    tmp = None
     try:
+        with held():
+            tmp = Path(tempfile.mkdtemp(prefix=_temp_name(path), suffix=".tmp", dir=path.parent))
+        tmp.chmod(0o777 & ~_UMASK)  # mkdtemp makes 0700; outputs get the usual permissions
         yield tmp
         files = sorted(p.name for p in tmp.iterdir())
         (tmp / OUTPUT_MARK).write_text(json.dumps({"kind": kind, "files": files}) + "\n")
@@ -212,7 +224,9 @@ def atomic_dir(path: str | os.PathLike, kind: str) -> Iterator[Path]:
                 os.rename(tmp, path)
                 _remove(old)
     finally:
-        _remove(tmp)        # after a swap, the old folder
+        if tmp is not None:
+            with held():
+                _remove(tmp)    # after a swap, the old folder
 
 
 def save_npz(path: str | os.PathLike, arrays: Mapping[str, object]) -> None:

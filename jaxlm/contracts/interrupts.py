@@ -38,20 +38,29 @@ def committed() -> list[str]:
 
 
 @contextlib.contextmanager
-def commit(path) -> Iterator[None]:
-    """The body renames `path` into place: unless a stop was requested, run it with the stop
-    signals held back (delivered right after), and record `path` as committed, so an
-    interrupt is either before the output exists or reported as after it."""
-    check_not_interrupted()
-    main = threading.current_thread() is threading.main_thread()
-    if main:
-        old = signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
+def held() -> Iterator[None]:
+    """Hold the stop signals back during the body (delivered right after it): for steps that
+    must not be cut in two, as a rename into place or the removal of a temporary."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
     try:
         yield
-        _committed.append(str(path))
     finally:
-        if main:
-            signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+@contextlib.contextmanager
+def commit(path, record: bool = True) -> Iterator[None]:
+    """The body renames `path` into place: unless a stop was requested, run it with the stop
+    signals held back and (with `record`) note `path` as committed, so an interrupt is either
+    before the output exists or reported as after it."""
+    check_not_interrupted()
+    with held():
+        yield
+        if record:
+            _committed.append(str(path))
 
 
 def check_not_interrupted() -> None:

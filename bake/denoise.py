@@ -417,6 +417,9 @@ def _keep_quiet(denoised: np.ndarray, noisy: np.ndarray, quiet: np.ndarray) -> n
     return out
 
 
+REL_SE_CAP = 1e6   # relative standard errors above this are reported as this
+
+
 @dataclass(frozen=True)
 class NoiseReport:
     """The estimated noise of each colour map (`map_stderr`'s order, names "hq.dom" ...):
@@ -436,6 +439,7 @@ class NoiseReport:
         """From relative standard errors before/after (N, 8), quiet and lit (N, 8) bool."""
         def stats(rel):                      # NaN where not measured (one round: inf)
             known = lit & np.isfinite(rel)
+            rel = np.minimum(rel, REL_SE_CAP)  # near-black texels: huge ratios overflow percentile's lerp
             return np.array([np.percentile(rel[known[:, m], m], [50, 90]) if known[:, m].any()
                              else (np.nan, np.nan) for m in range(rel.shape[1])])
         maps = tuple(f"{c}.{m}" for c in CONFIGS for m in ("dom", "b0", "b1", "b2"))

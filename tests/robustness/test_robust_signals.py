@@ -65,7 +65,12 @@ def check_stop(stopped, command, sig, before, work, capsys) -> None:
     res = stopped.result
     where = f"{signal_name(sig)} at {stopped.after_s:.2f} s:\n{res}"
     assert_no_crash(res)
-    if res.code == EXIT[sig]:
+    if res.code == EXIT[sig] and "interrupted; after writing" in res.err:
+        # The signal came after the output was renamed into place: the run says so, and what
+        # it wrote is whole.
+        assert stopped.signalled
+        output_is_whole(command, work, capsys)
+    elif res.code == EXIT[sig]:
         assert stopped.signalled
         assert "interrupted" in res.err and "no output written" in res.err, where
         assert error_lines(res.err)[-1].startswith(f"jaxlm {command}: interrupted"), where

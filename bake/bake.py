@@ -71,7 +71,7 @@ class BakeResult:
                       normal=s.normal.astype(np.float32), basis=s.basis.astype(np.float32),
                       face=s.face.astype(np.int32), chart=np.asarray(s.extra["chart"], np.int32),
                       scene_json=self.scene_json, scene_name=self.scene_name, **self.mesh,
-                      source="the bake")
+                      noise=None if self.noise is None else self.noise.table(), source="the bake")
         baked.validate()
         return baked
 

@@ -60,6 +60,7 @@ from tqdm import tqdm
 
 from jaxlm.baker.lighting import combine
 from jaxlm.contracts.arrays import nearest_covered, unit_or_zero
+from jaxlm.contracts.baked import NOISE_MAPS
 from jaxlm.contracts.channels import CHANNELS, CONFIGS, config_columns, map_columns
 from jaxlm.contracts.errors import JaxlmError
 
@@ -442,10 +443,13 @@ class NoiseReport:
             rel = np.minimum(rel, REL_SE_CAP)  # near-black texels: huge ratios overflow percentile's lerp
             return np.array([np.percentile(rel[known[:, m], m], [50, 90]) if known[:, m].any()
                              else (np.nan, np.nan) for m in range(rel.shape[1])])
-        maps = tuple(f"{c}.{m}" for c in CONFIGS for m in ("dom", "b0", "b1", "b2"))
         kept = np.array([quiet[lit[:, m], m].mean() if lit[:, m].any() else np.nan
                          for m in range(quiet.shape[1])])
-        return cls(maps, stats(before), stats(after), kept)
+        return cls(NOISE_MAPS, stats(before), stats(after), kept)
+
+    def table(self) -> np.ndarray:
+        """float32 (8, 5): baked.npz's `noise` (columns jaxlm.contracts.baked.NOISE_STATS)."""
+        return np.column_stack([self.before, self.after, self.kept]).astype(np.float32)
 
     def lines(self) -> list[str]:
         """One line per map: relative standard error median / p90 before -> after, share kept."""

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from jaxlm.contracts.baked import Baked
+from jaxlm.contracts.baked import NOISE_MAPS, Baked
 from jaxlm.contracts.channels import LIGHTING, texture_columns
 from jaxlm.contracts.errors import JaxlmError
 from jaxlm.contracts.files import atomic_path
@@ -174,6 +174,24 @@ def _table(title: str, header: list, rows: list[list]) -> str:
     return f"<h3>{html.escape(title)}</h3><table><tr>{head}</tr>{body}</table>"
 
 
+# ----------------------------------------------------------------------------- bake noise
+def noise_section(baked: Baked) -> str:
+    """HTML: the bake's estimated noise per colour map (baked.npz `noise`): median and p90
+    relative standard error before and after denoising and the share kept as sampled; a line
+    saying it is absent when the bake recorded none."""
+    if baked.noise is None:
+        return ("<h2>Bake noise</h2><p>baked.npz records no noise estimate (the denoiser did not "
+                "run, or the file predates it).</p>")
+    percent = lambda x: "–" if np.isnan(x) else f"{100 * x:.2f}%"
+    rows = [[name, *(percent(x) for x in row[:4]), "–" if np.isnan(row[4]) else f"{100 * row[4]:.0f}%"]
+            for name, row in zip(NOISE_MAPS, baked.noise.astype(np.float64))]
+    return ("<h2>Bake noise</h2><p>Relative standard error of each map's sampled light, over its "
+            "lit texels, as the bake estimated it; after denoising it counts the smoothing, the "
+            "clamps and the maps kept as sampled, not OIDN's own reduction.</p>"
+            + _table("estimated noise per map", ["map", "before median", "before p90", "after median",
+                                                 "after p90", "kept as sampled"], rows))
+
+
 STYLE = """body{font-family:sans-serif;margin:2em;max-width:1200px;color:#222}
 table{border-collapse:collapse;margin-bottom:1em;font-size:90%}
 td,th{border:1px solid #ccc;padding:2px 8px;text-align:right}th{background:#eee}
@@ -202,6 +220,7 @@ def build_report(optimized: Optimized, baked: Baked | None = None, *,
         sections.append("<p><b>No baked.npz given</b> (report.json records none and --baked was "
                         "not passed): the error histogram and the renders are left out.</p>")
     else:
+        sections.insert(1, noise_section(baked))
         sections.append(_figure(error_histogram(decoded_errors(baked, optimized)),
                                 "Per-texel error of each decoded lighting texture against the "
                                 "original texels, in log2(x+1) (the RMSLE space)."))

@@ -169,3 +169,14 @@ def test_group_size_shares():
     labels, shares = REP.group_size_shares(group)
     assert labels == ["1", "2–3", "4–7"]
     np.testing.assert_allclose(shares, 100 * np.array([2, 5, 4]) / 11)
+
+
+def test_the_bake_noise_section_shows_each_map_or_says_it_is_absent(arrays):
+    from jaxlm.contracts.baked import NOISE_MAPS
+
+    noise = np.tile(np.array([0.031, 0.12, 0.009, 0.04, 0.25], np.float32), (len(NOISE_MAPS), 1))
+    noise[5:] = np.nan                                   # lq's sampled light: none measured
+    page = REP.noise_section(Baked.from_arrays({**arrays, "noise": noise}))
+    assert "<td>hq.dom</td><td>3.10%</td><td>12.00%</td><td>0.90%</td><td>4.00%</td><td>25%</td>" in page
+    assert "<td>lq.b2</td><td>–</td><td>–</td><td>–</td><td>–</td><td>–</td>" in page
+    assert "records no noise estimate" in REP.noise_section(Baked.from_arrays(arrays))

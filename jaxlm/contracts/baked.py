@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from jaxlm.contracts.channels import CHANNELS, N_CHANNELS
+from jaxlm.contracts.channels import CHANNELS, CONFIGS, MAPS, N_CHANNELS
 from jaxlm.contracts.errors import JaxlmError
 from jaxlm.contracts.files import check_finite, load_npz, save_npz
 
@@ -24,10 +24,15 @@ _PER_TEXEL = {"position": ((3,), np.float32), "normal": ((3,), np.float32),
 _MESH = {"mesh_vertices": ((3,), np.float32), "mesh_faces": ((3,), np.int32),
          "mesh_uv": ((2,), np.float32), "mesh_albedo": ((3,), np.float32),
          "mesh_light": ((), np.int32)}
-_DTYPES = {"texels": np.float32, "texel_xy": np.int32, "atlas_size": np.int32,
+# The denoiser's noise summary (`noise`, float32 (8, 5)): a row per colour map, a column per
+# statistic of the relative standard error over lit texels (NaN where none was measured), and
+# the share of lit texels kept as sampled
+NOISE_MAPS = tuple(f"{c}.{m}" for c in CONFIGS for m in MAPS if m != "dir")
+NOISE_STATS = ("before.median", "before.p90", "after.median", "after.p90", "kept")
+_DTYPES = {"texels": np.float32, "texel_xy": np.int32, "atlas_size": np.int32, "noise": np.float32,
            **{k: d for k, (_, d) in {**_PER_TEXEL, **_MESH}.items()}}
 _ORDER = ("texels", "channels", "position", "normal", "basis", "texel_xy", "atlas_size", "scene_json",
-          "scene_name", "face", "chart", *_MESH)
+          "scene_name", "face", "chart", *_MESH, "noise")
 
 
 @dataclass
@@ -41,7 +46,11 @@ class Baked:
     chart of each texel; scene_json: the scene as baked; scene_name: the built-in scene's
     name, "" for a scene file; the mesh with its lightmap UVs: mesh_vertices float32 (V, 3),
     mesh_faces int32 (F, 3), mesh_uv float32 (V, 2) in [0, 1], mesh_albedo float32 (F, 3),
-    mesh_light int32 (F,) (the rect light a lamp face belongs to, else -1).
+    mesh_light int32 (F,) (the rect light a lamp face belongs to, else -1); noise float32 (8, 5):
+    the denoiser's estimated noise, row m the colour map NOISE_MAPS[m], columns NOISE_STATS
+    (median and p90 relative standard error before and after denoising, NaN where not
+    measured, and the share of lit texels kept as sampled); absent when the denoiser did not
+    run (and in files written before it was stored).
     source: where it was loaded from (for messages; not saved).
     """
 
@@ -60,6 +69,7 @@ class Baked:
     mesh_uv: np.ndarray | None = None
     mesh_albedo: np.ndarray | None = None
     mesh_light: np.ndarray | None = None
+    noise: np.ndarray | None = None
     source: str = "baked data"
 
     def __len__(self) -> int:
@@ -138,6 +148,23 @@ class Baked:
         if self.mesh_faces is not None and len(self.mesh_faces):
             if n_vertices is None or self.mesh_faces.min() < 0 or self.mesh_faces.max() >= n_vertices:
                 raise JaxlmError(f"{where}: 'mesh_faces' indexes vertices out of range")
+        _check_noise(self)
+
+
+def _check_noise(baked: Baked) -> None:
+    """Check the optional noise summary: float (len(NOISE_MAPS), len(NOISE_STATS)), every value
+    NaN (not measured) or finite and >= 0, the kept shares <= 1."""
+    noise = baked.noise
+    if noise is None:
+        return
+    shape = (len(NOISE_MAPS), len(NOISE_STATS))
+    if noise.shape != shape or noise.dtype.kind != "f":
+        raise JaxlmError(f"{baked.source}: 'noise' has dtype {noise.dtype} and shape {noise.shape}, "
+                         f"expected float32 {shape}")
+    known = noise[~np.isnan(noise)]
+    if np.any(~np.isfinite(known) | (known < 0)) or np.any(noise[:, -1] > 1):
+        raise JaxlmError(f"{baked.source}: 'noise' must hold relative standard errors >= 0 "
+                         "(NaN: not measured) and kept shares in [0, 1]")
 
 
 def _check_array(baked: Baked, key: str, shape: tuple, dtype) -> None:

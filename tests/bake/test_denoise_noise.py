@@ -60,3 +60,21 @@ def test_the_bake_reports_its_noise_and_gives_the_same_bytes_on_any_thread_count
     assert report is not None and len(report.maps) == 8 and len(report.lines()) == 8
     before, after = report.before[:, 0], report.after[:, 0]        # medians per map
     assert np.all(np.isfinite(before)) and np.all(after <= before) and np.all(before > 0)
+
+
+def test_baked_npz_stores_the_noise_and_loads_without_it(tmp_path):
+    from jaxlm.contracts.baked import NOISE_STATS, Baked
+    from jaxlm.contracts.errors import JaxlmError
+
+    result = curved_bake()
+    baked = result.baked()
+    np.testing.assert_array_equal(baked.noise, result.noise.table())
+    assert baked.noise.shape == (8, len(NOISE_STATS)) and baked.noise.dtype == np.float32
+    baked.save(tmp_path / "baked.npz")
+    np.testing.assert_array_equal(Baked.load(tmp_path / "baked.npz").noise, baked.noise)
+    arrays = baked.arrays()
+    del arrays["noise"]                                  # a file from before the noise was stored
+    assert Baked.from_arrays(arrays).noise is None
+    for bad in (baked.noise[:, :4], -baked.noise, np.full_like(baked.noise, np.inf)):
+        with pytest.raises(JaxlmError, match="'noise'"):
+            Baked.from_arrays({**arrays, "noise": bad})

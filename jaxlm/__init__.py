@@ -27,6 +27,7 @@ _API = {
     "optimize": "jaxlm.pipeline",
     "verify": "jaxlm.verification",
     "render": "jaxlm.rendering",
+    "encode": "jaxlm.bc.encoding",
     "Baked": "jaxlm.contracts.baked",
     "Merged": "jaxlm.contracts.merged",
     "Optimized": "jaxlm.contracts.optimized",

@@ -1,0 +1,100 @@
+"""`jaxlm encode`: any HDR image (EXR, .hdr, PFM, .npy) to a BC6H DDS with its mip chain.
+
+`encode_image` works in memory; `encode` reads a file and writes the DDS atomically. The
+image is sanitized once (NaN/Inf/over 65504 and, for UF16, negatives are counted, warned and
+replaced), the chain is box-filtered from the clean image in linear light, every level is
+padded to whole blocks by edge replication, and all levels' blocks go through the encoder
+in one call (one compiled chunk shape).
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from jaxlm.bc import bc6h, blocks_to_image, image_to_blocks, log_error
+from jaxlm.bc.images import read_image
+from jaxlm.bc.mipped_dds import chain_bytes
+from jaxlm.bc.mips import mip_chain, pad_to_blocks
+from jaxlm.contracts.dds import BC6H_SF16, BC6H_UF16
+from jaxlm.contracts.errors import JaxlmError
+from jaxlm.contracts.files import atomic_path, check_output
+
+# bc6h.encode options of each quality preset (benchmarks/bc6h.py measures them).
+PRESETS = {
+    "fast": dict(iterations=1, polish_rounds=0, refine_steps=0),
+    "default": dict(),
+    "best": dict(iterations=3, polish_rounds=3, refine_steps=16),
+}
+FORMATS = {"uf16": BC6H_UF16, "sf16": BC6H_SF16}
+
+
+@dataclass
+class EncodedImage:
+    """A BC6H image and its mip chain.
+
+    levels: uint8 payloads, level 0 first (⌈H/4⌉·⌈W/4⌉·16 bytes each); width, height: the
+    true size; dxgi_format: BC6H_UF16 or BC6H_SF16; rmsle: level 0's RMSLE (log2(1+|x|))
+    against the sanitized input; stats: counts of replaced values (bc6h.sanitize).
+    """
+
+    levels: list[np.ndarray]
+    width: int
+    height: int
+    dxgi_format: int
+    rmsle: float
+    stats: dict = field(default_factory=dict)
+
+    def dds_bytes(self) -> bytes:
+        return chain_bytes(self.levels, self.width, self.height, self.dxgi_format)
+
+
+def encode_image(image: np.ndarray, *, quality: str = "default", mips: bool = True,
+                 format: str = "uf16", progress: bool = False) -> EncodedImage:
+    """BC6H-encode float (H, W, 3) (any size ≥ 1×1) with, by default, its full mip chain.
+
+    quality: a PRESETS name; format: "uf16" (negatives become 0) or "sf16" (signed).
+    """
+    if quality not in PRESETS:
+        raise JaxlmError(f"encode: quality must be one of {tuple(PRESETS)}, got {quality!r}")
+    if format not in FORMATS:
+        raise JaxlmError(f"encode: format must be one of {tuple(FORMATS)}, got {format!r}")
+    image = np.asarray(image)
+    if image.ndim != 3 or image.shape[2] != 3 or 0 in image.shape:
+        raise JaxlmError(f"encode: image must be (H, W, 3) with H, W ≥ 1, got {image.shape}")
+    signed = format == "sf16"
+    clean, stats = bc6h.sanitize(image, signed=signed)
+    bc6h.warn_counts(stats, "encode")
+    levels = mip_chain(clean) if mips else [clean]
+    blocks = [image_to_blocks(pad_to_blocks(level)) for level in levels]
+    data = bc6h.encode(np.concatenate(blocks), signed=signed, progress=progress,
+                       **PRESETS[quality])
+    ends = np.cumsum([0] + [len(b) for b in blocks])
+    payloads = [data[s:e].reshape(-1) for s, e in zip(ends[:-1], ends[1:])]
+    height, width = image.shape[:2]
+    return EncodedImage(payloads, width, height, FORMATS[format],
+                        level_rmsle(payloads[0], clean, signed), stats)
+
+
+def level_rmsle(payload: np.ndarray, original: np.ndarray, signed: bool) -> float:
+    """RMSLE of one decoded level (cropped to original's (H, W)) against original."""
+    h, w = original.shape[:2]
+    decoded = bc6h.decode(payload, signed=signed).astype(np.float32)
+    image = blocks_to_image(decoded, (h + 3) // 4 * 4, (w + 3) // 4 * 4)[:h, :w]
+    return float(np.sqrt(np.mean(log_error(image, original) ** 2)))
+
+
+def encode(source: str | os.PathLike, output: str | os.PathLike, *, quality: str = "default",
+           mips: bool = True, format: str = "uf16", progress: bool = False) -> EncodedImage:
+    """Read an HDR image file (jaxlm.bc.images), encode it (encode_image) and write the DDS
+    `output` atomically. The output policy is checked before any work."""
+    check_output(output, inputs=[source], what="-o")
+    encoded = encode_image(read_image(source), quality=quality, mips=mips, format=format,
+                           progress=progress)
+    blob = encoded.dds_bytes()
+    with atomic_path(output) as tmp:
+        tmp.write_bytes(blob)
+    return encoded
+

@@ -1,9 +1,10 @@
 """Ray queries over Embree, threaded, with ray counting.
 
-Closest hits go through embreex, occlusion through jaxlm.baker.embree's packets of 8 on the same Embree
-library (embreex has no packet queries). Both trace with the GIL released, so the bake runs its
-chunks of work on a thread pool (`Tracer.map`): each worker builds its rays with numpy or numba
-(which also release the GIL), traces them and shades them.
+Closest hits and occlusion go through jaxlm.baker.embree's packets of 8 on one Embree scene (the
+library embreex ships; embreex has no packet queries). They trace with the GIL released, so the
+bake runs its chunks of work on a thread pool (`Tracer.map`): each worker builds its rays with
+numpy or numba (which also release the GIL), traces them and shades them. Bare embreex is
+built only for the benchmarks' baseline (`occlusion_rate`).
 
 embreex fixes tnear at 0, so every ray leaves from an origin pushed off its surface by
 `Tracer.eps(position)`, a length relative to both the scene's extent and the position's
@@ -33,7 +34,7 @@ from jaxlm.contracts.errors import JaxlmError
 # and 64 float32 ulps of the position, far above embree's own hit-point error.
 EPS_EXTENT = 1e-5
 EPS_POSITION = 4e-6
-CHUNK_RAYS = 1 << 16      # rays per embreex call
+CHUNK_RAYS = 1 << 16      # rays per chunk of ray arrays (the benchmarks, jaxlm.rendering)
 FAR = np.float32(1e37)    # embreex's "no limit" tfar
 
 T = TypeVar("T")
@@ -76,13 +77,10 @@ class Tracer:
         cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
         # (F, 3) unit geometric normals, zero for degenerate triangles (which embree never hits).
         self.face_normal = unit_or_zero(cross)
-        self._scene = rtcs.EmbreeScene()
-        if self.n_faces:
-            TriangleMesh(self._scene, vertices.astype(np.float32), faces.astype(np.int32))
         # a "high" quality BVH: the monastery's direct pass ran 2-3% faster; it builds in ~0.1 s more
         self._packets = EmbreeScene(vertices, faces, quality="high")
-        # The first run() commits the scene; do it here, before threads share it.
-        self._scene.run(np.zeros((1, 3), np.float32), np.ones((1, 3), np.float32), query="OCCLUDED")
+        self._vertices, self._faces = vertices, faces    # for the benchmarks' bare embreex
+        self._embreex = None
         self._lock = threading.Lock()
         self.rays: dict[str, int] = defaultdict(int)
         self.trace_seconds: dict[str, float] = defaultdict(float)
@@ -120,17 +118,18 @@ class Tracer:
             return np.full(n, FAR)
         return np.ascontiguousarray(np.minimum(tmax, FAR), dtype=np.float32)
 
-    def _run(self, origins: np.ndarray, directions: np.ndarray, tmax: np.ndarray | None, **query):
-        """embreex's `run`, CHUNK_RAYS rays at a time: yields (start, stop, result) per chunk."""
-        n = len(origins)
-        tfar = self._tfar(tmax, n)
-        shared = len(directions) == 1
-        for a in range(0, n, CHUNK_RAYS):
-            b = min(a + CHUNK_RAYS, n)
-            d = directions if shared else directions[a:b]
-            yield a, b, self._scene.run(np.ascontiguousarray(origins[a:b], dtype=np.float32),
-                                        np.ascontiguousarray(d, dtype=np.float32),
-                                        dists=tfar[a:b].copy(), **query)
+    def embreex_scene(self):
+        """The same mesh as a bare embreex scene, built on first use (the benchmarks' baseline;
+        the bake itself traces only the packet scene)."""
+        with self._lock:
+            if self._embreex is None:
+                scene = rtcs.EmbreeScene()
+                if self.n_faces:
+                    TriangleMesh(scene, self._vertices.astype(np.float32), self._faces.astype(np.int32))
+                # the first run() commits the scene; do it here, before threads share it
+                scene.run(np.zeros((1, 3), np.float32), np.ones((1, 3), np.float32), query="OCCLUDED")
+                self._embreex = scene
+        return self._embreex
 
     def occluded(self, origins: np.ndarray, directions: np.ndarray, tmax: np.ndarray | None,
                  effect: str) -> np.ndarray:
@@ -152,23 +151,14 @@ class Tracer:
 
     def intersect(self, origins: np.ndarray, directions: np.ndarray, tmax: np.ndarray | None,
                   effect: str) -> Hits:
-        """Closest hits of n rays within (0, tmax); arguments as in `occluded`."""
+        """Closest hits of n rays within (0, tmax); arguments as in `occluded` (packets of 8)."""
         n = len(origins)
-        t = np.full(n, np.inf, dtype=np.float32)
-        face = np.full(n, -1, dtype=np.int32)
-        u = np.zeros(n, dtype=np.float32)
-        v = np.zeros(n, dtype=np.float32)
-        if n == 0:
-            return Hits(t, face, u, v)
         start = time.perf_counter()
-        if self.n_faces:
-            for a, b, out in self._run(origins, directions, tmax, query="INTERSECT", output=True):
-                hit = out["primID"] != -1
-                face[a:b] = out["primID"]
-                t[a:b] = np.where(hit, out["tfar"], np.inf)
-                u[a:b] = np.where(hit, out["u"], 0)
-                v[a:b] = np.where(hit, out["v"], 0)
-        self.count(effect, n, time.perf_counter() - start)
+        t, face, u, v = self._packets.intersect(np.ascontiguousarray(origins, dtype=np.float32),
+                                                np.ascontiguousarray(directions, dtype=np.float32),
+                                                self._tfar(tmax, n))
+        if n:
+            self.count(effect, n, time.perf_counter() - start)
         return Hits(t, face, u, v)
 
     def map(self, fn: Callable[[T], R], items: Iterable[T], *, total: int | None = None,
@@ -199,7 +189,7 @@ def occlusion_rate(tracer: Tracer, origins: np.ndarray, directions: np.ndarray,
     n = len(origins)
     chunks = [(origins[a:a + CHUNK_RAYS], directions[a:a + CHUNK_RAYS], tfar[a:a + CHUNK_RAYS])
               for a in range(0, n, CHUNK_RAYS)]
-    scene = tracer._scene
+    scene = None if packets else tracer.embreex_scene()
 
     def trace(chunk):
         o, d, t = chunk

@@ -20,8 +20,8 @@ LAYERS = {
     "contracts": 0,
     "baker": 1, "merging": 1, "blocks": 1, "bc": 1,
     "pipeline": 2,
-    "verification": 3, "rendering": 3, "reference": 3,
-    "studies": 4,
+    "verification": 3, "rendering": 3, "reference": 3, "export": 3,
+    "studies": 4, "viewer": 4,
     "report": 5,
     "cli": 6,
     "__main__": 7,   # python -m jaxlm: runs the CLI

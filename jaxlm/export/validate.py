@@ -1,0 +1,58 @@
+"""The Khronos glTF validator (npm `gltf-validator`, run with node) on a written GLB."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+from dataclasses import dataclass
+from importlib.resources import files
+from pathlib import Path
+
+from jaxlm.contracts.errors import JaxlmError
+
+# Where scripts/setup.sh installs it: <repository>/.node/node_modules/gltf-validator.
+SETUP_VALIDATOR = Path(__file__).resolve().parents[2] / ".node" / "node_modules" / "gltf-validator"
+VALIDATOR_ENV = "JAXLM_GLTF_VALIDATOR"   # another install folder of the npm package
+
+
+@dataclass(frozen=True)
+class Validation:
+    """What the validator said: counts per severity and the issues' messages (code: message)."""
+
+    errors: int
+    warnings: int
+    infos: int
+    messages: tuple[str, ...]
+
+
+def find_validator() -> tuple[str, Path] | None:
+    """(node executable, gltf-validator package folder), or None when either is missing."""
+    node = shutil.which("node")
+    package = Path(os.environ.get(VALIDATOR_ENV) or SETUP_VALIDATOR)
+    if node is None or not (package / "package.json").is_file():
+        return None
+    return node, package
+
+
+def validate_glb(path: str | os.PathLike, timeout: float = 120.0) -> Validation:
+    """Run the validator on `path`. JaxlmError when it is not installed (scripts/setup.sh)
+    or fails to run; the issues it finds are returned, not raised."""
+    found = find_validator()
+    if found is None:
+        raise JaxlmError(f"the glTF validator is not installed (node and {SETUP_VALIDATOR}, or ${VALIDATOR_ENV}); "
+                         "run scripts/setup.sh")
+    node, package = found
+    script = files("jaxlm.export").joinpath("validate.js")
+    try:
+        done = subprocess.run([node, str(script), str(package), str(path)], capture_output=True, text=True,
+                              timeout=timeout)
+    except (OSError, subprocess.TimeoutExpired) as e:
+        raise JaxlmError(f"the glTF validator did not run ({e})") from None
+    if done.returncode != 0:
+        raise JaxlmError(f"the glTF validator failed: {done.stderr.strip()[:300]}")
+    report = json.loads(done.stdout)
+    issues = report["issues"]
+    return Validation(issues["numErrors"], issues["numWarnings"], issues["numInfos"],
+                      tuple(f"{m['code']}: {m['message']} ({m.get('pointer', '')})" for m in issues["messages"]))

@@ -27,6 +27,8 @@ _API = {
     "optimize": "jaxlm.pipeline",
     "verify": "jaxlm.verification",
     "render": "jaxlm.rendering",
+    "export": "jaxlm.export",
+    "view": "jaxlm.viewer",
     "encode": "jaxlm.bc.encoding",
     "Baked": "jaxlm.contracts.baked",
     "Merged": "jaxlm.contracts.merged",

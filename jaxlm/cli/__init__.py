@@ -24,7 +24,7 @@ from jaxlm.contracts.errors import JaxlmError  # noqa: E402
 from jaxlm.contracts.interrupts import committed  # noqa: E402
 
 # The pipeline order: scene -> bake -> merge -> optimize -> verify -> render -> report.
-SUBCOMMANDS = ("bake", "merge", "optimize", "verify", "render", "report", "encode")
+SUBCOMMANDS = ("bake", "merge", "optimize", "verify", "render", "export", "view", "report", "encode")
 
 
 class _Parser(argparse.ArgumentParser):

@@ -27,7 +27,7 @@ _API = {
     "optimize": "jaxlm.pipeline",
     "verify": "jaxlm.verification",
     "render": "jaxlm.rendering",
-    "export": "jaxlm.export",
+    "export": "jaxlm.exporting",
     "view": "jaxlm.viewer",
     "encode": "jaxlm.bc.encoding",
     "Baked": "jaxlm.contracts.baked",

@@ -20,7 +20,7 @@ LAYERS = {
     "contracts": 0,
     "baker": 1, "merging": 1, "blocks": 1, "bc": 1,
     "pipeline": 2,
-    "verification": 3, "rendering": 3, "reference": 3, "export": 3,
+    "verification": 3, "rendering": 3, "reference": 3, "exporting": 3,
     "studies": 4, "viewer": 4,
     "report": 5,
     "cli": 6,

@@ -1,8 +1,8 @@
-"""`jaxlm export baked.npz OUT -o level.glb`: the level and its lightmap as glTF (jaxlm.export)."""
+"""`jaxlm export baked.npz OUT -o level.glb`: the level and its lightmap as glTF (jaxlm.exporting)."""
 
 from __future__ import annotations
 
-from jaxlm.export import VALIDATE, export_file
+from jaxlm.exporting import VALIDATE, export_file
 
 
 def add_source_options(p) -> None:

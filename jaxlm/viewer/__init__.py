@@ -24,7 +24,7 @@ from jaxlm.contracts.channels import CONFIGS, TEXTURES
 from jaxlm.contracts.errors import JaxlmError
 from jaxlm.contracts.files import atomic_dir, check_output
 from jaxlm.contracts.optimized import Optimized
-from jaxlm.export import export, identity_for
+from jaxlm.exporting import export, identity_for
 from jaxlm.rendering import BACKGROUND, Camera, default_camera, render_all
 from jaxlm.rendering.sampling import runtime_shader
 
@@ -104,7 +104,7 @@ def view(baked: Baked, shipped: Optimized, out_dir: str | os.PathLike, *, identi
     """Write the viewer of `shipped` (an OUT made from `baked`) into the folder `out_dir`,
     atomically. size (W, H): the canvas, and the image size whose exposure the page uses;
     camera: where it opens (default: `jaxlm render`'s). identity / validate / log as in
-    jaxlm.export.export; force: replace a folder that is not an earlier viewer."""
+    jaxlm.exporting.export; force: replace a folder that is not an earlier viewer."""
     if not (1 <= size[0] <= 8192 and 1 <= size[1] <= 8192):
         raise JaxlmError(f"viewer size {size[0]}x{size[1]}: each side must lie in 1..8192")
     check_output(out_dir, inputs=inputs, kind=KIND, force=force, what="-o")

@@ -17,10 +17,10 @@ from jaxlm.contracts.baked import Baked
 from jaxlm.contracts.errors import JaxlmError
 from jaxlm.contracts.files import atomic_path, check_output
 from jaxlm.contracts.optimized import IDENTITY, Optimized
-from jaxlm.export.glb import GlbBuilder, buffer_view_bytes, read_glb
-from jaxlm.export.lightmap import DDS_EXTENSION, EXTENSION, add_lightmap
-from jaxlm.export.scene import add_mesh, check_exportable
-from jaxlm.export.validate import Validation, find_validator, validate_glb
+from jaxlm.exporting.glb import GlbBuilder, buffer_view_bytes, read_glb
+from jaxlm.exporting.lightmap import DDS_EXTENSION, EXTENSION, add_lightmap
+from jaxlm.exporting.scene import add_mesh, check_exportable
+from jaxlm.exporting.validate import Validation, find_validator, validate_glb
 
 __all__ = ["DDS_EXTENSION", "EXTENSION", "ExportResult", "VALIDATE", "buffer_view_bytes", "export",
            "export_file", "find_validator", "glb_bytes", "identity_for", "read_glb", "validate_glb"]

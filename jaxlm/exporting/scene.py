@@ -10,7 +10,7 @@ import numpy as np
 from jaxlm.contracts.baked import Baked
 from jaxlm.contracts.channels import CONFIGS
 from jaxlm.contracts.errors import JaxlmError
-from jaxlm.export.glb import ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER, GlbBuilder
+from jaxlm.exporting.glb import ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER, GlbBuilder
 
 DEFAULT_ALBEDO = (0.8, 0.8, 0.8)
 

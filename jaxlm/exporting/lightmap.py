@@ -11,7 +11,7 @@ from jaxlm.contracts.baked import Baked
 from jaxlm.contracts.channels import CHANNELS, CONFIGS, MAPS, TEXTURES
 from jaxlm.contracts.dds import R16G16_UINT, STORED_AS, dds_bytes, indirection_bytes, payload_bytes
 from jaxlm.contracts.optimized import IDENTITY, Optimized
-from jaxlm.export.glb import GlbBuilder
+from jaxlm.exporting.glb import GlbBuilder
 
 EXTENSION = "JAXLM_lightmap"
 DDS_EXTENSION = "MSFT_texture_dds"

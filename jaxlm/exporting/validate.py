@@ -44,7 +44,7 @@ def validate_glb(path: str | os.PathLike, timeout: float = 120.0) -> Validation:
         raise JaxlmError(f"the glTF validator is not installed (node and {SETUP_VALIDATOR}, or ${VALIDATOR_ENV}); "
                          "run scripts/setup.sh")
     node, package = found
-    script = files("jaxlm.export").joinpath("validate.js")
+    script = files("jaxlm.exporting").joinpath("validate.js")
     try:
         done = subprocess.run([node, str(script), str(package), str(path)], capture_output=True, text=True,
                               timeout=timeout)

@@ -29,7 +29,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from jaxlm.baker import kernels
-from jaxlm.baker.direct import DeltaLights, delta_chunk, sampled_chunk
+from jaxlm.baker.direct import DeltaLights, SampledLights, delta_chunk, sampled_chunk
 from jaxlm.baker.indirect import indirect_chunk
 from jaxlm.baker.plan import Plan, make_plan
 from jaxlm.baker.sampling import round_seed
@@ -203,11 +203,12 @@ def compute_lighting(scene: Scene, samples: Samples, *, progress: bool = True,
         size = min(DELTA_CHUNK, max(1 << 12, -(-n // (8 * tracer.threads))))
         culled["delta"] = run("delta", delta_work, size, ["delta"])
     per_texel = max(1, PATHS_CHUNK // max(plan.samples, 1))
+    sampled_lights = SampledLights.of(plan)
     if plan.sampled:
         def sampled_work(a, b):
-            accs = [sampled_chunk(tracer, p, np.arange(a, b), f64(pos, a, b), f64(nrm, a, b),
-                                  f64(basis, a, b)) for p in plans]
-            mean, var = round_statistics([acc.values for acc, _ in accs], plans)
+            accs = [sampled_chunk(tracer, p, sampled_lights, np.arange(a, b), f64(pos, a, b),
+                                  f64(nrm, a, b), f64(basis, a, b)) for p in plans]
+            mean, var = round_statistics([values for values, _ in accs], plans)
             for config in CONFIGS:
                 mean[:, map_columns(config, "dir")] = unit_or_zero(mean[:, map_columns(config, "dir")])
             stochastic[a:b], variance[a:b] = mean, var
@@ -217,9 +218,12 @@ def compute_lighting(scene: Scene, samples: Samples, *, progress: bool = True,
         if plan.rects:
             culled["rect"] = skipped
     if plan.indirect:
+        delta_lights = DeltaLights.of(plan)
+
         def indirect_work(a, b):
-            b_ind, var = round_statistics([indirect_chunk(tracer, p, albedo, np.arange(a, b), f64(pos, a, b),
-                                                          f64(nrm, a, b), f64(basis, a, b)) for p in plans], plans)
+            args = (np.arange(a, b), f64(pos, a, b), f64(nrm, a, b), f64(basis, a, b))
+            b_ind, var = round_statistics([indirect_chunk(tracer, p, delta_lights, sampled_lights,
+                                                          albedo, *args) for p in plans], plans)
             for ci, config in enumerate(CONFIGS):
                 basis_columns = map_columns(config, "b0", "b2")
                 block = stochastic[a:b, basis_columns].astype(np.float64)

@@ -1,41 +1,47 @@
-"""Seeded, counter-based random numbers and the direction / light sampling of the bake.
+"""Seeded, counter-based random numbers and the direction / light sampling of the bake, as scalar
+functions for the compiled passes (numba, inlined into jaxlm.baker.paths).
 
-Every random number is a hash of (seed, stream, index, dimension), so a texel's samples depend
-on nothing else: not on the chunking, not on the thread count, not on other texels. The
-per-texel sample sets are a rank-1 lattice (the R_d sequence, low discrepancy for any count)
-with a random shift per texel (Cranley-Patterson rotation).
+Every random number is a hash of (seed, stream, index, dimension): `stream_key(seed, stream)`
+in Python, then `uniform(key, index, dim)` in the loops, so a texel's samples depend on nothing
+else: not on the chunking, not on the thread count, not on other texels. The per-texel sample
+sets are a rank-1 lattice (the R_d sequence, low discrepancy for any count, `lattice`) with a
+random shift per texel (Cranley-Patterson rotation, `lattice_point`).
 """
 
 from __future__ import annotations
 
+import math
 import zlib
 
+import numba
 import numpy as np
 
 _M1 = np.uint64(0xBF58476D1CE4E5B9)
 _M2 = np.uint64(0x94D049BB133111EB)
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 _MASK = (1 << 64) - 1
+_TO_UNIT = 1.0 / (1 << 53)
 
 
-def _mix(x: np.ndarray) -> np.ndarray:
-    """splitmix64's finaliser on uint64 arrays (wrapping arithmetic)."""
+def stream_key(seed: int, stream: str) -> np.uint64:
+    """The hash key of one random stream (a name such as "sky") of one seed."""
+    return np.uint64((int(seed) * 0x9E3779B97F4A7C15 + zlib.crc32(stream.encode())) & _MASK)
+
+
+@numba.njit(nogil=True, cache=True, inline="always")
+def _mix(x):
+    """splitmix64's finaliser on a uint64 (wrapping arithmetic)."""
     x = (x ^ (x >> np.uint64(30))) * _M1
     x = (x ^ (x >> np.uint64(27))) * _M2
     return x ^ (x >> np.uint64(31))
 
 
-def _key(seed: int, stream: str) -> np.uint64:
-    return np.uint64((int(seed) * 0x9E3779B97F4A7C15 + zlib.crc32(stream.encode())) & _MASK)
-
-
-def uniforms(seed: int, stream: str, index: np.ndarray, dims: int) -> np.ndarray:
-    """(n, dims) float64 in [0, 1), a pure function of (seed, stream, index[i], dimension)."""
-    with np.errstate(over="ignore"):
-        h = _mix(np.asarray(index, dtype=np.uint64) * _GOLDEN ^ _key(seed, stream))
-        d = np.arange(1, dims + 1, dtype=np.uint64) * _GOLDEN
-        bits = _mix(h[:, None] + d[None, :])
-    return (bits >> np.uint64(11)).astype(np.float64) * (1.0 / (1 << 53))
+@numba.njit(nogil=True, cache=True, inline="always")
+def uniform(key, index, dim):
+    """A float64 in [0, 1): a pure function of (stream key, index >= 0, dimension >= 0)."""
+    h = _mix((np.uint64(index) * _GOLDEN) ^ key)
+    bits = _mix(h + np.uint64(dim + 1) * _GOLDEN)
+    return np.float64(bits >> np.uint64(11)) * _TO_UNIT
 
 
 def kronecker_steps(dims: int) -> np.ndarray:
@@ -47,125 +53,120 @@ def kronecker_steps(dims: int) -> np.ndarray:
     return 1.0 / phi ** np.arange(1, dims + 1)
 
 
+def lattice(samples: int) -> np.ndarray:
+    """(samples, 2) float64 in [0, 1): the 2D R_2 lattice, the same for every texel."""
+    return (0.5 + np.arange(samples)[:, None] * kronecker_steps(2)[None, :]) % 1.0
+
+
+@numba.njit(nogil=True, cache=True, inline="always")
+def lattice_point(points, s, key, texel):
+    """(u0, u1): lattice point s of `points` (S, 2) shifted at random for `texel` (the shift
+    from stream `key`, dimensions 0 and 1)."""
+    return ((points[s, 0] + uniform(key, texel, 0)) % 1.0,
+            (points[s, 1] + uniform(key, texel, 1)) % 1.0)
+
+
 def round_seed(seed: int, round_: int) -> int:
     """An independent seed per round: rounds are independent randomised-QMC replicates, which
     is what makes the spread of their means a valid error estimate."""
     return int(np.random.SeedSequence([int(seed), int(round_)]).generate_state(1)[0] >> 1)
 
 
-def stratified(seed: int, stream: str, texel: np.ndarray, samples: int,
-               dims: int = 2) -> np.ndarray:
-    """(m, samples, dims) float64 in [0, 1): the R_d lattice shifted at random per texel."""
-    lattice = (0.5 + np.arange(samples)[:, None] * kronecker_steps(dims)[None, :]) % 1.0
-    shift = uniforms(seed, stream, texel, dims)
-    return (lattice[None, :, :] + shift[:, None, :]) % 1.0
+@numba.njit(nogil=True, cache=True, inline="always")
+def cosine_around(zx, zy, zz, u0, u1):
+    """A cosine-weighted unit direction about the unit axis z for (u0, u1) in [0, 1)², in a
+    tangent frame completing z (Duff et al.)."""
+    sign = 1.0 if zz >= 0.0 else -1.0
+    a = -1.0 / (sign + zz)
+    b = zx * zy * a
+    t1x, t1y, t1z = 1.0 + sign * zx * zx * a, sign * b, -sign * zx
+    t2x, t2y, t2z = b, sign + zy * zy * a, -zy
+    r = math.sqrt(u0)
+    phi = 2.0 * math.pi * u1
+    c, s = r * math.cos(phi), r * math.sin(phi)
+    cz = math.sqrt(max(0.0, 1.0 - u0))
+    return c * t1x + s * t2x + cz * zx, c * t1y + s * t2y + cz * zy, c * t1z + s * t2z + cz * zz
 
 
-def padded(seed: int, stream: str, texel: np.ndarray, samples: int, pairs: int) -> np.ndarray:
-    """(m, samples, 2·pairs) float64: `pairs` independent stratified 2D sets per texel, each in
-    its own random sample order (padding, as pbrt does), so that no pair correlates with
-    another through the lattice index."""
-    m = len(texel)
-    index = np.asarray(texel, np.int64)[:, None] * samples + np.arange(samples)[None, :]
-    out = []
-    for j in range(pairs):
-        points = stratified(seed, f"{stream}.{j}", texel, samples)
-        order = np.argsort(uniforms(seed, f"{stream}.{j}.order", index.reshape(-1), 1)
-                           .reshape(m, samples), axis=1, kind="stable")
-        out.append(np.take_along_axis(points, order[..., None], axis=1))
-    return np.concatenate(out, axis=-1) if out else np.zeros((m, samples, 0))
+@numba.njit(nogil=True, cache=True, inline="always")
+def basis_lobes(basis, i, u0, u1):
+    """Sample the mixture of the three cosine lobes about the RNM normals b_k = basis[i, k].
 
-
-def orthonormal(z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Two unit tangents (..., 3) completing unit vectors z (..., 3) to a frame (Duff et al.)."""
-    sign = np.where(z[..., 2] >= 0, 1.0, -1.0)
-    a = -1.0 / (sign + z[..., 2])
-    b = z[..., 0] * z[..., 1] * a
-    t1 = np.stack([1.0 + sign * z[..., 0] ** 2 * a, sign * b, -sign * z[..., 0]], axis=-1)
-    t2 = np.stack([b, sign + z[..., 1] ** 2 * a, -z[..., 1]], axis=-1)
-    return t1, t2
-
-
-def cosine_around(z: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """Cosine-weighted unit directions (..., 3) about unit axes z (..., 3); u (..., 2) in [0,1)."""
-    r = np.sqrt(u[..., 0])
-    phi = 2.0 * np.pi * u[..., 1]
-    cz = np.sqrt(np.maximum(0.0, 1.0 - u[..., 0]))
-    t1, t2 = orthonormal(z)
-    return ((r * np.cos(phi))[..., None] * t1 + (r * np.sin(phi))[..., None] * t2
-            + cz[..., None] * z)
-
-
-def basis_lobes(basis: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Sample the mixture of the three cosine lobes about the RNM normals b_k.
-
-    basis: (m, 3, 3) unit b_k; u: (m, S, 2). Returns omega (m, S, 3) unit directions,
-    cos_b (m, S, 3) = b_k·omega, and pdf (m, S) = Σ_k max(0, b_k·omega) / (3π) per steradian.
-    The estimator weight max(0, b_k·ω)/pdf is at most 3π, and since Σ_k b_k = √3 n for an RNM
-    basis, n·ω/pdf ≤ √3 π too: bounded, unlike cosine sampling about n alone.
+    Returns (ox, oy, oz, cos_b0, cos_b1, cos_b2, pdf): a unit direction, b_k·ω and
+    pdf = Σ_k max(0, b_k·ω) / (3π) per steradian. The estimator weight max(0, b_k·ω)/pdf is
+    at most 3π, and since Σ_k b_k = √3 n for an RNM basis, n·ω/pdf ≤ √3 π too: bounded,
+    unlike cosine sampling about n alone.
     """
-    lobe = np.minimum((3.0 * u[..., 0]).astype(np.int64), 2)            # (m, S)
-    rescaled = np.stack([3.0 * u[..., 0] - lobe, u[..., 1]], axis=-1)
-    axis = np.take_along_axis(basis, lobe[..., None], axis=1)              # (m, S, 3)
-    omega = cosine_around(axis, rescaled)
-    cos_b = np.einsum("msc,mkc->msk", omega, basis)
-    pdf = np.maximum(cos_b, 0.0).sum(axis=-1) / (3.0 * np.pi)
-    return omega, cos_b, pdf
+    lobe = min(int(3.0 * u0), 2)
+    ox, oy, oz = cosine_around(basis[i, lobe, 0], basis[i, lobe, 1], basis[i, lobe, 2],
+                               3.0 * u0 - lobe, u1)
+    c0 = ox * basis[i, 0, 0] + oy * basis[i, 0, 1] + oz * basis[i, 0, 2]
+    c1 = ox * basis[i, 1, 0] + oy * basis[i, 1, 1] + oz * basis[i, 1, 2]
+    c2 = ox * basis[i, 2, 0] + oy * basis[i, 2, 1] + oz * basis[i, 2, 2]
+    return ox, oy, oz, c0, c1, c2, (max(c0, 0.0) + max(c1, 0.0) + max(c2, 0.0)) / (3.0 * math.pi)
 
 
-def lobe_integrals(basis: np.ndarray, normal: np.ndarray) -> np.ndarray:
-    """(m, 3) exact ∫_{n·ω>0} max(0, b_k·ω) dω = π (1 + b_k·n) / 2 (the tilted-plane sky view
-    factor) for basis (m, 3, 3) and normal (m, 3)."""
-    c = np.clip(np.einsum("mkc,mc->mk", basis, normal), -1.0, 1.0)
-    return 0.5 * np.pi * (1.0 + c)
+@numba.njit(nogil=True, cache=True, inline="always")
+def lobe_integral(basis, i, k, nx, ny, nz):
+    """The exact ∫_{n·ω>0} max(0, b_k·ω) dω = π (1 + b_k·n) / 2 (the tilted-plane sky view
+    factor) of b_k = basis[i, k]."""
+    c = basis[i, k, 0] * nx + basis[i, k, 1] * ny + basis[i, k, 2] * nz
+    return 0.5 * math.pi * (1.0 + min(max(c, -1.0), 1.0))
 
 
-class RectFrame:
-    """A rect light: the world image of [-1,1]² of its local z=0 plane, emitting toward
-    normal = T e_x × T e_y (local +z for a rotation).
+# A rect light as the compiled loops take it: one float64 row of RECT_FLOATS,
+# centre xyz, ax xyz, ay xyz, emitting normal xyz, area (point = centre + s ax + t ay, s, t in [-1, 1]).
+RECT_FLOATS = 13
 
-    centre, ax, ay: (3,) float64 (point = centre + s ax + t ay, s, t in [-1,1]);
-    normal: (3,) unit, on the emitting side; area: float; corners: (4, 3).
+
+def rect_row(transform: np.ndarray) -> np.ndarray:
+    """(RECT_FLOATS,) float64 of the rect light that maps [-1,1]² of its local z=0 plane by the
+    4x4 `transform`, emitting toward T e_x × T e_y (the scene format's emission normal: local +z
+    for a rotation; a mirroring T does not flip it, the mesh quad faces it too)."""
+    t = np.asarray(transform, dtype=np.float64)
+    ax, ay = t[:3, 0], t[:3, 1]
+    cross = np.cross(ax, ay)
+    length = float(np.linalg.norm(cross))
+    return np.concatenate([t[:3, 3], ax, ay, cross / max(length, 1e-300), [4.0 * length]])
+
+
+@numba.njit(nogil=True, cache=True, inline="always")
+def rect_reaches(rect, x, y, z, nx, ny, nz):
+    """Can the rect light any part of the hemisphere of point (x, y, z) with normal n? False
+    when the point is behind the emitting side or the rect lies below its horizon."""
+    if (x - rect[0]) * rect[9] + (y - rect[1]) * rect[10] + (z - rect[2]) * rect[11] <= 0.0:
+        return False
+    if rect[12] <= 0.0:
+        return False
+    for s in (-1.0, 1.0):
+        for t in (-1.0, 1.0):
+            cx = rect[0] + s * rect[3] + t * rect[6]
+            cy = rect[1] + s * rect[4] + t * rect[7]
+            cz = rect[2] + s * rect[5] + t * rect[8]
+            if nx * (cx - x) + ny * (cy - y) + nz * (cz - z) > 0.0:
+                return True
+    return False
+
+
+@numba.njit(nogil=True, cache=True, inline="always", error_model="numpy")
+def rect_sample(rect, x, y, z, nx, ny, nz, u0, u1, e):
+    """One area sample of the rect toward point (x, y, z) with normal n, ray offset e.
+
+    Returns (valid, ox, oy, oz, tmax, geometry, cos_n): the unit direction toward the sample,
+    the shadow ray's length r - 2e, geometry = cos_L · area / r² (the solid-angle weight per
+    unit radiance) and cos_n = n·ω; valid: the sample faces the point, lies above its horizon
+    and r > 2e (geometry is 0 otherwise).
     """
-
-    def __init__(self, transform: np.ndarray):
-        t = np.asarray(transform, dtype=np.float64)
-        linear = t[:3, :3]
-        self.centre = t[:3, 3].copy()
-        self.ax, self.ay = linear[:, 0].copy(), linear[:, 1].copy()
-        cross = np.cross(self.ax, self.ay)
-        self.area = 4.0 * float(np.linalg.norm(cross))
-        # The scene format's emission normal (jaxlm.baker.scene): T e_x × T e_y, local +z for a
-        # rotation, for any T (a mirroring T does not flip it; the mesh quad faces it too).
-        self.normal = cross / max(float(np.linalg.norm(cross)), 1e-300)
-        self.corners = np.array([self.centre + s * self.ax + r * self.ay
-                                 for s in (-1, 1) for r in (-1, 1)])
-
-    def points(self, u: np.ndarray) -> np.ndarray:
-        """(..., 3) points uniform on the rect for u (..., 2) in [0, 1)."""
-        return (self.centre + (2 * u[..., :1] - 1) * self.ax + (2 * u[..., 1:2] - 1) * self.ay)
-
-    def may_reach(self, position: np.ndarray, normal: np.ndarray) -> np.ndarray:
-        """(m,) bool: can the rect light any part of the hemisphere of (position, normal)?
-        False when the texel is behind the emitting side or the rect lies below its horizon."""
-        front = (position - self.centre) @ self.normal > 0
-        above = np.einsum("mc,jmc->jm", normal, self.corners[:, None, :] - position[None]) > 0
-        return front & above.any(axis=0) & (self.area > 0)
-
-    def sample(self, position: np.ndarray, normal: np.ndarray, u: np.ndarray, eps: np.ndarray):
-        """One area sample per point toward the rect.
-
-        position, normal: (n, 3); u: (n, 2); eps: (n,) ray offsets. Returns omega (n, 3) unit
-        toward the sample, tmax (n,) shadow ray length, geometry (n,) = cos_L · area / r² (the
-        solid-angle weight of the sample, per unit radiance), cos_n (n,) = n·omega, and
-        valid (n,) bool: the sample faces the point, lies above its horizon, and r > 2 eps.
-        """
-        v = self.points(u) - position
-        r = np.sqrt(np.einsum("nc,nc->n", v, v))
-        ok = r > 2 * eps
-        omega = v / np.where(ok, r, 1.0)[:, None]
-        cos_l = -(omega @ self.normal)
-        cos_n = np.einsum("nc,nc->n", omega, normal)
-        valid = ok & (cos_l > 0) & (cos_n > 0)
-        geometry = np.where(valid, cos_l * self.area / np.where(ok, r * r, 1.0), 0.0)
-        return omega, r - 2 * eps, geometry, cos_n, valid
+    a, b = 2.0 * u0 - 1.0, 2.0 * u1 - 1.0
+    vx = rect[0] + a * rect[3] + b * rect[6] - x
+    vy = rect[1] + a * rect[4] + b * rect[7] - y
+    vz = rect[2] + a * rect[5] + b * rect[8] - z
+    r = math.sqrt(vx * vx + vy * vy + vz * vz)
+    if not r > 2.0 * e:
+        return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    ox, oy, oz = vx / r, vy / r, vz / r
+    cos_l = -(ox * rect[9] + oy * rect[10] + oz * rect[11])
+    cos_n = ox * nx + oy * ny + oz * nz
+    if not (cos_l > 0.0 and cos_n > 0.0):
+        return False, ox, oy, oz, r - 2.0 * e, 0.0, cos_n
+    return True, ox, oy, oz, r - 2.0 * e, cos_l * rect[12] / (r * r), cos_n

@@ -99,17 +99,18 @@ def data_script(named: dict[str, bytes]) -> str:
 
 
 def view(baked: Baked, shipped: Optimized, out_dir: str | os.PathLike, *, identity: Optimized | None = None,
-         size: tuple[int, int] = (512, 512), camera: Camera | None = None, force: bool = False,
+         with_identity: bool = True, size: tuple[int, int] = (512, 512), camera: Camera | None = None,
+         force: bool = False,
          validate: str = "auto", inputs: tuple = (), log: Callable[[str], None] | None = None) -> ViewResult:
     """Write the viewer of `shipped` (an OUT made from `baked`) into the folder `out_dir`,
     atomically. size (W, H): the canvas, and the image size whose exposure the page uses;
-    camera: where it opens (default: `jaxlm render`'s). identity / validate / log as in
+    camera: where it opens (default: `jaxlm render`'s). identity / with_identity / validate / log as in
     jaxlm.exporting.export; force: replace a folder that is not an earlier viewer."""
     if not (1 <= size[0] <= 8192 and 1 <= size[1] <= 8192):
         raise JaxlmError(f"viewer size {size[0]}x{size[1]}: each side must lie in 1..8192")
     check_output(out_dir, inputs=inputs, kind=KIND, force=force, what="-o")
     shipped.check_baked(baked)
-    comparison = identity_for(baked, shipped, identity)
+    comparison = identity_for(baked, shipped, identity) if with_identity else None
     camera = camera or default_camera(baked, size)
     exposure = exposures(baked, camera, size)
     layouts = {"shipped": shipped, **({"identity": comparison} if comparison is not None else {})}

@@ -338,8 +338,11 @@ class Viewer {
     const useFallback = this.bptc ? null : fallback;
     const byRole = {};
     for (const entry of this.extension.layouts) byRole[entry.role] = layoutTextures(gl, glb, entry, atlas, useFallback);
+    // Without an identity entry the shipped layout is the identity one, or there is none to show.
+    const shippedIsIdentity = byRole.shipped.kind === KIND_IDENTITY;
     this.layouts = { float: floatTextures(gl, glb, this.extension), optimized: byRole.shipped,
-                     identity: byRole.identity || byRole.shipped };
+                     identity: byRole.identity || (shippedIsIdentity ? byRole.shipped : null) };
+    document.getElementById("view-identity").disabled = this.layouts.identity === null;
     this.dummy = { uint: indirectionTexture(gl, 1, 1, new Uint16Array(2)),
                    float: floatTexture(gl, 1, 1, new Float32Array(3), gl.FLOAT, gl.NEAREST) };
     this.view = "optimized";
@@ -370,6 +373,12 @@ class Viewer {
     const position = glb.json.accessors[first.POSITION];
     this.bounds = [position.min, position.max];
     return primitives;
+  }
+
+  show(view) {
+    if (!this.layouts[view] && view !== "difference") throw new Error(`no ${view} layout in this GLB`);
+    this.view = view;
+    this.draw();
   }
 
   bindSet(prefix, layout, firstUnit) {
@@ -478,7 +487,7 @@ async function start() {
   const fallback = bptc ? null : await loadFallback(glb.json.extensions.JAXLM_lightmap);
   if (!bptc) notice("EXT_texture_compression_bptc is missing in this browser: showing decoded half floats instead of the BC6H/BC7 blocks");
   const viewer = new Viewer(document.getElementById("view"), glb, fallback);
-  for (const b of document.querySelectorAll("[data-view]")) b.addEventListener("click", () => { viewer.view = b.dataset.view; viewer.draw(); });
+  for (const b of document.querySelectorAll("[data-view]")) b.addEventListener("click", () => { viewer.show(b.dataset.view); });
   for (const b of document.querySelectorAll("[data-config]")) b.addEventListener("click", () => { viewer.config = b.dataset.config; viewer.draw(); });
   for (const b of document.querySelectorAll("[data-camera]")) b.addEventListener("click", () => { viewer.controls.mode = b.dataset.camera; viewer.draw(); });
   document.getElementById("camera-reset").addEventListener("click", () => viewer.controls.reset());

@@ -1,18 +1,29 @@
-"""BC6H encoder benchmark: speed, optax refinement, exhaustive mode-11 reference, direction formats.
+"""BC6H encoder benchmark: jaxlm's presets against Intel's ISPC encoder, and studies of jaxlm's own.
 
 Run from the repository root:
-    flock /tmp/jaxlm-heavy.lock python -m benchmarks.bc6h [--baked BAKED.npz | --monastery 1024]
+    flock /tmp/jaxlm-heavy.lock python -m benchmarks.bc6h [--baked BAKED.npz | --monastery 512]
 
-Blocks come from a real bake when --baked (a baked.npz) or --monastery (the monastery bake of
-that size in the benchmark data, jaxlm.studies.data.monastery_bake; `python -m benchmarks.data`
-makes it) is given (texels scattered into the atlas by texel_xy; only fully covered 4×4 blocks
-are used: jaxlm.studies.bc_blocks) and from the synthetic lightmap-like images otherwise. Every table is printed; timings are medians of --repeats runs after a
-warm-up (compilation excluded), on this machine's CPUs.
+The default section, `compare`, encodes the same textures with jaxlm (each --quality preset
+of `jaxlm encode`) and ISPCTextureCompressor (PyPI ispc-texcomp, each BC6H profile), decodes
+every result with imagecodecs (bcdec) and prints per encoder RMSLE (log2(1+x)), PSNR in that
+log space (peak: the texture's largest log value), the 99th percentile of the per-texel error
+(RMS over the three channels, log space), Mtexel/s (wall clock, after a warm-up call that
+compiles) and the cores it kept busy (process CPU time / wall time). Textures: lightmaps (a
+bake's lighting maps in their original atlas, empty texels filled from the nearest covered
+one and left out of the errors: the monastery bake of --monastery SIZE in the benchmark data,
+or --baked; synthetic lightmap-like images when neither is given) and HDR images with hard
+edges and highlights (jaxlm.bc.synthetic.hdr_scene_image).
+
+The other sections (--sections speed refine two-region direction) study jaxlm's encoder
+itself: blocks come from the bake (texels scattered into the atlas by texel_xy; only fully
+covered 4×4 blocks are used: jaxlm.studies.bc_blocks) or the synthetic lightmap-like
+images. Timings are medians of --repeats runs after a warm-up (compilation excluded).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import time
 from functools import partial
 
@@ -22,14 +33,129 @@ import numpy as np
 
 from jaxlm import bc
 from jaxlm.bc import bc6h, layout
-from jaxlm.bc.synthetic import direction_image, lighting_image
+from jaxlm.bc.encoding import PRESETS
+from jaxlm.bc.synthetic import direction_image, hdr_scene_image, lighting_image
+from jaxlm.contracts.arrays import fill_index
 from jaxlm.contracts.baked import Baked
-from jaxlm.contracts.channels import CONFIGS, map_columns
+from jaxlm.contracts.channels import CONFIGS, map_columns, texture_columns
 from jaxlm.studies.bc_blocks import atlas_blocks, lighting_blocks
 from jaxlm.studies.data import monastery_bake
 from jaxlm.studies.timing import median_time
 
 TEXTURE_BLOCKS = 750_000  # 12 M texels
+ISPC_PROFILES = ("veryfast", "fast", "basic", "slow", "veryslow")
+COMPARE_MAPS = ("hq_dom", "hq_b0")
+
+
+# ---------------------------------------------------------------- jaxlm against ISPC
+
+def atlas_maps(baked: Baked, names) -> list[tuple[str, np.ndarray, np.ndarray]]:
+    """(name, float32 (H4, W4, 3) image, bool (H4, W4) covered) of lighting maps `names` in the
+    bake's atlas cropped to multiples of 4; empty texels hold their nearest covered texel's
+    value, as bake/io.py writes the EXR maps."""
+    (w, h), xy = baked.atlas_size, baked.texel_xy
+    fill = fill_index(xy, baked.atlas_size)
+    covered = np.zeros((h, w), bool)
+    covered[xy[:, 1], xy[:, 0]] = True
+    h4, w4 = h // 4 * 4, w // 4 * 4
+    return [(name, np.ascontiguousarray(baked.texels[:, texture_columns(name)][fill][:h4, :w4]),
+             covered[:h4, :w4]) for name in names]
+
+
+def compare_textures(baked, side, seed):
+    """The compare section's data sets: {title: [(name, image, covered or None)]}."""
+    if baked is not None:
+        lightmaps = atlas_maps(baked, COMPARE_MAPS)
+        title = f"lightmaps: {baked.source}, maps {', '.join(COMPARE_MAPS)} (covered texels)"
+    else:
+        lightmaps = [(f"synthetic {seed + k}", lighting_image(side, side, seed=seed + k), None)
+                     for k in range(2)]
+        title = f"lightmaps: synthetic lightmap-like {side}x{side}, 2 images"
+    hdr = [(f"scene {seed + k}", hdr_scene_image(side, side, seed=seed + k), None)
+           for k in range(2)]
+    return {title: lightmaps,
+            f"HDR images: synthetic sky, sun, hard shadows, glints {side}x{side}, 2 images": hdr}
+
+
+def ispc_encode(image: np.ndarray, profile: str) -> bytes:
+    """BC6H (UF16) blocks of float32 (H, W, 3), sides multiples of 4, by ISPC's `profile`."""
+    import ispc_texcomp as ispc
+
+    h, w = image.shape[:2]
+    rgba = np.concatenate([image, np.ones((h, w, 1), np.float32)], -1).astype(np.float16)
+    surface = ispc.RGBASurface(rgba.tobytes(), w, h, w * 8)
+    return ispc.compress_blocks_bc6h(surface, ispc.BC6HEncSettings.from_profile(profile))
+
+
+def jaxlm_encode(image: np.ndarray, preset: str) -> bytes:
+    """BC6H (UF16) blocks of float32 (H, W, 3), sides multiples of 4, with a `jaxlm encode` preset."""
+    return bc6h.encode(bc.image_to_blocks(image), **PRESETS[preset]).tobytes()
+
+
+def bcdec(data: bytes, h: int, w: int) -> np.ndarray:
+    """imagecodecs' (bcdec) decoding of BC6H UF16 blocks of an h×w image: float32 (h, w, 3)."""
+    import imagecodecs
+
+    return np.asarray(imagecodecs.bcn_decode(data, 6, shape=(h, w, 3)), np.float32)
+
+
+def timed(fn):
+    """(result, wall seconds, cores busy = process CPU seconds / wall seconds) of fn()."""
+    wall, cpu = time.perf_counter(), time.process_time()
+    result = fn()
+    wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+    return result, wall, cpu / wall
+
+
+def log_errors(decoded: np.ndarray, image: np.ndarray, covered) -> tuple[np.ndarray, float]:
+    """Per-texel RMS log2(1+x) error over the channels, float64 (T,), of the covered texels
+    (all when covered is None), and the largest log value of the original there."""
+    err = bc.log_error(decoded, image)
+    peak = np.log2(1.0 + image.astype(np.float64))
+    if covered is not None:
+        err, peak = err[covered], peak[covered]
+    return np.sqrt(np.mean(err.reshape(-1, 3) ** 2, axis=1)), float(peak.max())
+
+
+def compare_row(results) -> tuple[float, float, float]:
+    """RMSLE, log-space PSNR (dB) and p99 per-texel error pooled over [(errors, peak)]."""
+    err = np.concatenate([e for e, _ in results])
+    mse = np.mean(err ** 2)
+    peak = max(p for _, p in results)
+    return float(np.sqrt(mse)), float(10 * np.log10(peak ** 2 / mse)), float(np.percentile(err, 99))
+
+
+def compare_encoders(textures, presets, profiles):
+    """Rows {encoder: (RMSLE, PSNR, p99, Mtexel/s, cores)} over the textures [(name, image,
+    covered)]; each encoder runs once untimed first (JIT compilation, caches)."""
+    encoders = {f"jaxlm {p}": partial(jaxlm_encode, preset=p) for p in presets}
+    encoders.update({f"ISPC {p}": partial(ispc_encode, profile=p) for p in profiles})
+    rows = {}
+    for label, encode in encoders.items():
+        encode(textures[0][1])
+        errors, seconds, cpu, texels = [], 0.0, 0.0, 0
+        for _, image, covered in textures:
+            h, w = image.shape[:2]
+            data, wall, cores = timed(lambda: encode(image))
+            seconds += wall
+            cpu += wall * cores
+            texels += h * w
+            errors.append(log_errors(bcdec(data, h, w), image, covered))
+        rows[label] = (*compare_row(errors), texels / seconds / 1e6, cpu / seconds)
+    return rows
+
+
+def compare_table(baked, side, presets, profiles, seed):
+    for title, textures in compare_textures(baked, side, seed).items():
+        print(f"\n## {title}")
+        print("every result decoded by imagecodecs (bcdec); errors in log2(1+x); "
+              "Mtexel/s wall clock after a warm-up")
+        print(f"{'encoder':16s} {'RMSLE':>9s} {'PSNR dB':>8s} {'p99 err':>9s} {'Mtexel/s':>9s} "
+              f"{'cores':>6s} {'Mt/s/core':>10s}")
+        for label, (err, psnr, p99, speed, cores) in compare_encoders(textures, presets,
+                                                                     profiles).items():
+            print(f"{label:16s} {err:9.5f} {psnr:8.2f} {p99:9.5f} {speed:9.3f} {cores:6.2f} "
+                  f"{speed / cores:10.3f}")
 
 
 # ---------------------------------------------------------------- data
@@ -297,6 +423,9 @@ def direction_table(baked, seed):
     print("(first run of each format includes JIT compilation in s/Mtexel)")
 
 
+SECTIONS = ("compare", "speed", "refine", "two-region", "direction")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -304,6 +433,14 @@ def main() -> None:
     source.add_argument("--baked", help="baked.npz to take real blocks from (default: synthetic)")
     source.add_argument("--monastery", type=int, metavar="SIZE",
                         help="take them from the monastery bake of this size in the benchmark data")
+    parser.add_argument("--sections", nargs="+", default=("compare",), choices=SECTIONS,
+                        help="sections to run (default: compare)")
+    parser.add_argument("--side", type=int, default=512,
+                        help="side of the synthetic images of the compare section (default 512)")
+    parser.add_argument("--presets", nargs="+", default=tuple(PRESETS), choices=tuple(PRESETS),
+                        help="jaxlm presets to compare (default: all)")
+    parser.add_argument("--profiles", nargs="+", default=ISPC_PROFILES, choices=ISPC_PROFILES,
+                        help="ISPC profiles to compare (default: all)")
     parser.add_argument("--speed-blocks", type=int, default=TEXTURE_BLOCKS,
                         help="blocks for the speed table (default: one 12 M-texel texture)")
     parser.add_argument("--blocks", type=int, default=16384, help="blocks for the refinement table")
@@ -315,21 +452,23 @@ def main() -> None:
                         help="blocks for the two-region estimate")
     parser.add_argument("--repeats", type=int, default=3, help="timed runs per config (median)")
     parser.add_argument("--seed", type=int, default=0, help="sampling seed")
-    parser.add_argument("--skip", nargs="*", default=(), choices=("speed", "refine", "two-region", "direction"),
-                        help="sections to skip")
     args = parser.parse_args()
-    print(f"jax {jax.__version__}, devices {jax.devices()}")
+    print(f"jax {jax.__version__}, devices {jax.devices()}, {os.cpu_count()} CPUs, "
+          f"load average {os.getloadavg()[0]:.2f}")
     path = args.baked or (monastery_bake(args.monastery) if args.monastery else None)
     baked = Baked.load(path) if path else None
-    if "speed" not in args.skip:
+    if "compare" in args.sections:
+        compare_table(baked, args.side, args.presets, args.profiles, args.seed)
+    if "speed" in args.sections:
         speed_table(baked, args.speed_blocks, args.repeats, args.seed)
-    if "refine" not in args.skip:
+    if "refine" in args.sections:
         refine_and_reference_tables(baked, args.blocks, args.exhaustive, args.repeats,
                                     args.seed, args.grid, args.radius)
-    if "two-region" not in args.skip:
+    if "two-region" in args.sections:
         two_region_table(baked, args.two_region_blocks, args.seed)
-    if "direction" not in args.skip:
+    if "direction" in args.sections:
         direction_table(baked, args.seed)
+    print(f"load average at the end {os.getloadavg()[0]:.2f}")
 
 
 if __name__ == "__main__":

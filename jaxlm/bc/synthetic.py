@@ -37,3 +37,38 @@ def direction_image(h: int, w: int, *, seed: int = 0) -> np.ndarray:
     v = np.stack([_smooth_field(rng, h, w, 4, min_period=96.0) for _ in range(3)], -1)
     v[..., 2] += 0.8                                               # mostly toward +z, like lights above
     return (v / np.linalg.norm(v, axis=-1, keepdims=True)).astype(np.float32)
+
+
+def hdr_scene_image(h: int, w: int, *, seed: int = 0) -> np.ndarray:
+    """An HDR photograph-like scene, float32 (h, w, 3), values in about [0.05, 3e4].
+
+    A blue sky brightening toward the horizon with textured clouds, a sun disk (~3e4) with a
+    glow, and below the horizon a textured ground lit by that sun, crossed by hard-edged
+    shadows of poles and boxes (lit 20× the shadowed), plus a few specular
+    highlights: the hard edges and highlights mode 11 alone handles poorly.
+    """
+    rng = np.random.default_rng(seed)
+    y, x = np.mgrid[0:h, 0:w].astype(np.float64)
+    v, u = y / h, x / w
+    horizon = 0.45 + 0.05 * np.sin(2 * np.pi * u * rng.uniform(1, 3))
+    sky = np.stack([0.25 + 0.9 * v, 0.45 + 0.8 * v, 1.0 + 0.4 * v], -1) * 2.0
+    clouds = np.clip(_smooth_field(rng, h, w, 12, min_period=40.0), 0, None)
+    sky = sky * (1 - 0.6 * clouds[..., None]) + 4.0 * clouds[..., None]
+    su, sv = rng.uniform(0.2, 0.8), rng.uniform(0.1, 0.3)
+    r = np.hypot((u - su) * w, (v - sv) * h) / min(h, w)
+    sky += np.where(r < 0.02, 3e4, 0.0)[..., None] + (40.0 * np.exp(-r / 0.05))[..., None]
+    texture = np.exp(0.4 * _smooth_field(rng, h, w, 16, min_period=6.0))
+    albedo = np.stack([0.45, 0.35, 0.25] + rng.uniform(-0.1, 0.1, 3), -1) * texture[..., None]
+    lit = np.ones((h, w), bool)
+    for _ in range(4):   # shadows: slanted poles and axis-aligned boxes, hard-edged
+        cu, width = rng.uniform(0, 1), rng.uniform(0.01, 0.06)
+        slope = rng.uniform(-1.5, 1.5)
+        lit &= np.abs(u - cu - slope * (v - horizon)) > width
+        bu, bv, bw, bh = rng.uniform(0, 1), rng.uniform(0.5, 1), *rng.uniform(0.03, 0.15, 2)
+        lit &= ~((np.abs(u - bu) < bw) & (np.abs(v - bv) < bh))
+    ground = albedo * np.where(lit, 8.0, 0.4)[..., None]
+    for _ in range(8):   # specular glints
+        gu, gv = rng.uniform(0, 1), rng.uniform(0.5, 1)
+        ground += (2e3 * np.exp(-np.hypot((u - gu) * w, (v - gv) * h) ** 2 / 2.0))[..., None]
+    image = np.where((v < horizon)[..., None], sky, ground)
+    return np.clip(image, 1e-3, 6e4).astype(np.float32)

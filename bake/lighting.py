@@ -28,7 +28,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from jaxlm.baker import kernels
+from jaxlm.baker import kernels, paths
 from jaxlm.baker.direct import DeltaLights, SampledLights, delta_chunk, sampled_chunk
 from jaxlm.baker.indirect import indirect_chunk
 from jaxlm.baker.plan import Plan, make_plan
@@ -136,14 +136,16 @@ def _chunks(n: int, size: int) -> list[tuple[int, int]]:
     return [(a, min(a + size, n)) for a in range(0, n, size)]
 
 
-def _run_pass(tracer: Tracer, name: str, work, n: int, size: int,
-              progress: bool) -> tuple[float, int]:
-    """Run work(a, b) -> int over texel chunks on the pool; returns the pass's wall seconds
-    and the sum of the work's results (culled pairs)."""
+def _run_pass(tracer: Tracer, name: str, work, n: int, size: int, progress: bool,
+              effects: list[str]) -> tuple[float, int]:
+    """Run work(a, b) -> int over texel chunks on the pool, with a bar of texels done, the
+    pass's rays per second (its `effects`) and an ETA; returns the pass's wall seconds and the
+    sum of the work's results (culled pairs). A stop request ends it between chunks."""
     start = time.perf_counter()
     chunks = _chunks(n, size)
-    total = sum(tracer.map(lambda ab: work(*ab), chunks, total=len(chunks), desc=name,
-                           progress=progress))
+    total = sum(tracer.map(lambda ab: work(*ab), chunks, total=n, desc=name, progress=progress,
+                           weight=lambda ab: ab[1] - ab[0], unit="texel",
+                           rays=lambda: sum(tracer.rays.get(e, 0) for e in effects)))
     return time.perf_counter() - start, total
 
 
@@ -185,13 +187,15 @@ def compute_lighting(scene: Scene, samples: Samples, *, progress: bool = True,
 
     def run(name, work, size, effects):
         before = sum(tracer.rays.get(e, 0) for e in effects)
-        timings[name], skipped = _run_pass(tracer, name, work, n, size, progress)
+        timings[name], skipped = _run_pass(tracer, name, work, n, size, progress, effects)
         traced = sum(tracer.rays.get(e, 0) for e in effects) - before
         timings[f"{name}.rays_per_s"] = traced / timings[name] if timings[name] > 0 else 0.0
         return skipped
 
-    if plan.delta or plan.indirect:
+    if plan.delta:
         kernels.warm_up(tracer.packet())
+    if plan.stochastic:
+        paths.warm_up(tracer.packet())
     if plan.delta:
         lights = DeltaLights.of(plan)
 

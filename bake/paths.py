@@ -426,3 +426,20 @@ def _shade_indirect(normal, basis, w_b, radiance, n_samples, out):
                         p = i * n_samples + s
                         weighted += w_b[p, k] * radiance[p, ci, rgb]
                     out[ci, i, k, rgb] = exact * (weighted / total) if total > 0.0 else 0.0
+
+
+def warm_up(packet) -> None:
+    """Load (or compile, on first use) the sampled and indirect loops now, outside any timed
+    pass: one texel under one rect, a sky and a sun, two bounces, with the argument types the
+    passes use; packet: a jaxlm.baker.embree packet (Tracer.packet). Its rays are not counted."""
+    position, normal = np.zeros((1, 3)), np.array([[0.0, 0.0, 1.0]])
+    basis = np.ascontiguousarray(np.broadcast_to(normal[:, None, :], (1, 3, 3)))
+    texel, points = np.zeros(1, np.int64), np.full((2, 2), 0.5)
+    rects = np.array([[0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, -1.0, 4.0]])
+    colors, keys = np.ones((1, 2, 3)), np.arange(3, dtype=np.uint64)
+    starts = np.array([0, 15], np.int64)
+    sampled_texels(packet, position, normal, basis, texel, 1e-3, 1e-6, points, rects, keys[:1],
+                   colors, keys[0], colors[0], starts, np.empty((1, 30)))
+    indirect_texels(packet, position, normal, basis, texel, 1e-3, 1e-6, points, keys[0],
+                    keys[:2], keys[:2], keys, 2, np.ones((1, 3)), normal, np.zeros(1, np.int64),
+                    normal, colors, rects, colors, colors[0], np.empty((2, 1, 3, 3)))

@@ -29,6 +29,7 @@ from tqdm import tqdm
 from jaxlm.baker.embree import EmbreeScene
 from jaxlm.contracts.arrays import unit_or_zero
 from jaxlm.contracts.errors import JaxlmError
+from jaxlm.contracts.interrupts import check_not_interrupted
 
 # Origin offset = EPS_EXTENT * scene extent + EPS_POSITION * max|p|: about 1 mm in a 100 m level,
 # and 64 float32 ulps of the position, far above embree's own hit-point error.
@@ -162,22 +163,43 @@ class Tracer:
         return Hits(t, face, u, v)
 
     def map(self, fn: Callable[[T], R], items: Iterable[T], *, total: int | None = None,
-            desc: str = "", progress: bool = True) -> Iterator[R]:
-        """fn over items on the thread pool; results in input order, with a progress bar."""
-        bar = tqdm(total=total, desc=desc, unit="chunk", disable=None if progress else True,
-                   leave=False)
-        with ThreadPoolExecutor(self.threads) as pool:
+            desc: str = "", progress: bool = True, weight: Callable[[T], int] | None = None,
+            unit: str = "chunk", rays: Callable[[], int] | None = None) -> Iterator[R]:
+        """fn over items on the thread pool; results in input order, with a progress bar.
+
+        total: the bar's total, in items or (with `weight`, each item's share of it) in `unit`s;
+        rays: the rays traced so far, for a rays/s figure on the bar. A stop request
+        (jaxlm.contracts.interrupts) is honoured between items: queued items are dropped, the
+        running ones (at most `threads`) finish, and KeyboardInterrupt propagates.
+        """
+        bar = tqdm(total=total, desc=desc, unit=unit, unit_scale=weight is not None,
+                   disable=None if progress else True, leave=False)
+        start, rays_before = time.perf_counter(), rays() if rays else 0
+        pool = ThreadPoolExecutor(self.threads)
+        pending = []
+
+        def done():
+            future, item = pending.pop(0)
+            result = future.result()
+            bar.update(weight(item) if weight else 1)
+            if rays:
+                rate = (rays() - rays_before) / max(time.perf_counter() - start, 1e-9)
+                bar.set_postfix_str(f"{rate / 1e6:.2f} Mrays/s", refresh=False)
+            return result
+
+        try:
             # Keep at most 2 tasks per thread in flight so results don't pile up in memory.
-            pending = []
             for item in items:
-                pending.append(pool.submit(fn, item))
+                check_not_interrupted()
+                pending.append((pool.submit(fn, item), item))
                 if len(pending) >= 2 * self.threads:
-                    yield pending.pop(0).result()
-                    bar.update()
-            for future in pending:
-                yield future.result()
-                bar.update()
-        bar.close()
+                    yield done()
+            while pending:
+                check_not_interrupted()
+                yield done()
+        finally:
+            pool.shutdown(wait=True, cancel_futures=True)
+            bar.close()
 
 
 def occlusion_rate(tracer: Tracer, origins: np.ndarray, directions: np.ndarray,

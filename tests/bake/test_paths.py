@@ -68,3 +68,31 @@ def test_sampled_rays_follow_the_plan_rule():
     assert 0.7 * n < result.rays["sky"] <= n
     assert result.culled["rect"] == 0 and 0 < result.rays["rect"] <= n
     assert "indirect.path" not in result.rays
+
+
+def test_a_stop_request_ends_a_gi_pass_within_a_second():
+    import threading
+    import time
+
+    import pytest
+
+    from jaxlm.contracts.interrupts import clear_interrupt, request_interrupt
+
+    samples = grid_samples(128)                    # 16,384 texels x 256 paths: many seconds
+    scene = _gi_scene(bounces=2, samples=256)
+    asked = []
+
+    def stop():
+        asked.append(time.perf_counter())
+        request_interrupt()
+
+    timer = threading.Timer(1.0, stop)
+    timer.start()
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            compute_lighting(scene, samples, progress=False, threads=2)
+        stopped = time.perf_counter()
+    finally:
+        timer.cancel()
+        clear_interrupt()
+    assert asked and stopped - asked[0] < 1.0

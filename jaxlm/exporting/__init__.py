@@ -20,7 +20,7 @@ from jaxlm.contracts.optimized import IDENTITY, Optimized
 from jaxlm.exporting.glb import GlbBuilder, buffer_view_bytes, read_glb
 from jaxlm.exporting.lightmap import DDS_EXTENSION, EXTENSION, add_lightmap
 from jaxlm.exporting.scene import add_mesh, check_exportable
-from jaxlm.exporting.validate import Validation, find_validator, validate_glb
+from jaxlm.exporting.validate import Validation, find_validator, require_validator, validate_glb
 
 __all__ = ["DDS_EXTENSION", "EXTENSION", "ExportResult", "VALIDATE", "buffer_view_bytes", "export",
            "export_file", "find_validator", "glb_bytes", "identity_for", "read_glb", "validate_glb"]
@@ -82,8 +82,8 @@ def export(baked: Baked, shipped: Optimized, output: str | os.PathLike, *, ident
     path = check_output(output, inputs=inputs, what="-o")
     check_exportable(baked)
     shipped.check_baked(baked)
-    if validate == "always" and find_validator() is None:
-        validate_glb(path)   # raises the one "not installed" error before any work
+    if validate == "always":
+        require_validator()   # before any work
     comparison = identity_for(baked, shipped, identity) if with_identity else None
     blob = glb_bytes(baked, shipped, comparison, include_float=include_float)
     layouts = (shipped.layout or "unknown",) + ((IDENTITY,) if comparison is not None else ())

@@ -36,14 +36,19 @@ def find_validator() -> tuple[str, Path] | None:
     return node, package
 
 
-def validate_glb(path: str | os.PathLike, timeout: float = 120.0) -> Validation:
-    """Run the validator on `path`. JaxlmError when it is not installed (scripts/setup.sh)
-    or fails to run; the issues it finds are returned, not raised."""
+def require_validator() -> tuple[str, Path]:
+    """find_validator's answer, or JaxlmError saying how to install the validator."""
     found = find_validator()
     if found is None:
         raise JaxlmError(f"the glTF validator is not installed (node and {SETUP_VALIDATOR}, or ${VALIDATOR_ENV}); "
                          "run scripts/setup.sh")
-    node, package = found
+    return found
+
+
+def validate_glb(path: str | os.PathLike, timeout: float = 120.0) -> Validation:
+    """Run the validator on `path`. JaxlmError when it is not installed (scripts/setup.sh)
+    or fails to run; the issues it finds are returned, not raised."""
+    node, package = require_validator()
     script = files("jaxlm.exporting").joinpath("validate.js")
     try:
         done = subprocess.run([node, str(script), str(package), str(path)], capture_output=True, text=True,

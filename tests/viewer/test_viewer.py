@@ -54,19 +54,26 @@ def check_matches_render(page: ViewerPage, baked, packed, identity, size, config
         if identity is not None:
             references["identity"] = render_all(baked, optimized=identity, size=size, config=config).optimized
         for name, reference in references.items():
-            mean, far_off = compare(page.shown(name, config), reference)
+            image = page.shown(name, config)
+            mean, far_off = compare(image, reference)
             results[name, config] = (mean, far_off)
             assert mean <= MEAN_LIMIT and far_off <= FAR_OFF_LIMIT, (name, config, mean, far_off)
+            # Each view shows its own data: where two references differ visibly, it is nearer its own.
+            for other, other_reference in references.items():
+                if compare(reference, other_reference)[0] > 1.0:
+                    assert compare(image, other_reference)[0] > mean, (name, other, config)
     return results
 
 
-def check_every_view_draws(page: ViewerPage, views=VIEWS):
-    """Each view of each config draws the scene (not only the background) and says its bytes."""
+def check_every_view_draws(page: ViewerPage, baked, size, views=VIEWS):
+    """Each view of each config draws the scene where `jaxlm render` sees it (not only the
+    background) and says its bytes."""
+    covered = render_all(baked, size=size).view.hit.mean()
     for config in ("hq", "lq"):
         for name in views:
             image = page.shown(name, config)
             drawn = (image != BACKGROUND).any(axis=2).mean()
-            assert drawn > 0.3, (name, config, drawn)
+            assert drawn >= 0.95 * covered > 0, (name, config, drawn, covered)
             assert name in page.text("readout") and "bytes" in page.text("readout")
     assert page.problems() == []
 
@@ -91,7 +98,7 @@ def test_box_viewer_draws_what_render_draws(chromium, box, tmp_path):
     for page in open_viewer(chromium, tmp_path / "v"):
         assert "EXT_texture_compression_bptc" in page.text("readout")
         check_matches_render(page, baked, packed, None, SIZE)
-        check_every_view_draws(page, ("float", "optimized", "difference"))
+        check_every_view_draws(page, baked, SIZE, ("float", "optimized", "difference"))
         assert page.page.is_disabled("#view-identity")
 
 
@@ -137,7 +144,7 @@ def test_real_bakes_match_render_in_every_view(chromium, level_name, request, tm
     for page in open_viewer(chromium, tmp_path / "v"):
         results = check_matches_render(page, baked, packed, identity, size)
         print(level_name, {f"{v}/{c}": f"mean {m:.3f}/255, {f:.3%} > 8/255" for (v, c), (m, f) in results.items()})
-        check_every_view_draws(page)
+        check_every_view_draws(page, baked, size)
         # The camera moves: orbit (drag) and fly (keys) change the picture; reset restores it.
         home = page.pixels()
         box = page.page.locator("#view").bounding_box()

@@ -202,19 +202,21 @@ class Tracer:
             bar.close()
 
 
-def occlusion_rate(tracer: Tracer, origins: np.ndarray, directions: np.ndarray,
-                   tfar: np.ndarray, *, packets: bool = False) -> float:
-    """Occlusion rays per second of bare embreex (packets: of jaxlm.baker.embree's packets of 8) on
-    prepared rays: origins, directions (n, 3) float32, tfar (n,) float32; in chunks of
-    CHUNK_RAYS over `tracer`'s thread pool size, only the tracer running while the clock runs
-    (after one warm-up chunk per thread)."""
+def ray_rate(tracer: Tracer, origins: np.ndarray, directions: np.ndarray, tfar: np.ndarray, *,
+             packets: bool = False, closest: bool = False) -> float:
+    """Rays per second of bare embreex occlusion queries (packets: of jaxlm.baker.embree's packets
+    of 8; closest: packet closest-hit queries) on prepared rays: origins, directions (n, 3)
+    float32, tfar (n,) float32; in chunks of CHUNK_RAYS over `tracer`'s thread pool size, only
+    the tracer running while the clock runs (after one warm-up chunk per thread)."""
     n = len(origins)
     chunks = [(origins[a:a + CHUNK_RAYS], directions[a:a + CHUNK_RAYS], tfar[a:a + CHUNK_RAYS])
               for a in range(0, n, CHUNK_RAYS)]
-    scene = None if packets else tracer.embreex_scene()
+    scene = None if packets or closest else tracer.embreex_scene()
 
     def trace(chunk):
         o, d, t = chunk
+        if closest:
+            return tracer._packets.intersect(o, d, t)
         if packets:
             return tracer._packets.occluded(o, d, t)
         return scene.run(o, d, dists=t.copy(), query="OCCLUDED")
@@ -227,17 +229,20 @@ def occlusion_rate(tracer: Tracer, origins: np.ndarray, directions: np.ndarray,
     return n / seconds
 
 
-def raw_occlusion_rate(tracer: Tracer, n: int = 2_000_000, seed: int = 0,
-                       position: np.ndarray | None = None,
-                       normal: np.ndarray | None = None, packets: bool = False) -> float:
-    """Occlusion rays per second of bare embreex on `tracer`'s scene and threads: the ceiling
-    (packets: of jaxlm.baker.embree's packets of 8 instead).
+def raw_ray_rate(tracer: Tracer, n: int = 2_000_000, seed: int = 0,
+                 position: np.ndarray | None = None, normal: np.ndarray | None = None,
+                 packets: bool = False, closest: bool = False, per_origin: int = 1) -> float:
+    """Rays per second of bare embreex occlusion queries on `tracer`'s scene and threads: the
+    ceiling (packets: of jaxlm.baker.embree's packets of 8 instead; closest: their closest-hit
+    queries).
 
-    Random unbounded rays, prepared beforehand so only embreex runs while the clock runs, in
+    Random unbounded rays, prepared beforehand so only the tracer runs while the clock runs, in
     chunks of CHUNK_RAYS over the same thread pool size as the bake. Without `position`,
     origins are uniform in the scene's bounding box and directions uniform on the sphere.
     With position, normal (N, 3) (the bake's samples), rays leave random samples (offset by
-    eps) in uniform directions of their normal's hemisphere, like the bake's shadow rays.
+    eps) in uniform directions of their normal's hemisphere, like the bake's shadow rays;
+    per_origin > 1 sends that many consecutive rays from each sample, as the sampled and
+    indirect passes trace a texel's samples side by side.
     """
     rng = np.random.default_rng(seed)
     directions = rng.normal(size=(n, 3))
@@ -246,10 +251,10 @@ def raw_occlusion_rate(tracer: Tracer, n: int = 2_000_000, seed: int = 0,
         lo, hi = tracer.bbox
         origins = (lo + rng.random((n, 3)) * (hi - lo)).astype(np.float32)
     else:
-        pick = rng.integers(0, len(position), n)
+        pick = np.repeat(rng.integers(0, len(position), -(-n // per_origin)), per_origin)[:n]
         p, nrm = np.asarray(position[pick], np.float64), np.asarray(normal[pick], np.float64)
         flip = np.einsum("nc,nc->n", directions, nrm) < 0
         directions[flip] *= -1
         origins = tracer.offset(p, nrm)
-    return occlusion_rate(tracer, origins, directions.astype(np.float32), np.full(n, FAR),
-                          packets=packets)
+    return ray_rate(tracer, origins, directions.astype(np.float32), np.full(n, FAR),
+                    packets=packets, closest=closest)

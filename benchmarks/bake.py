@@ -4,7 +4,7 @@ point light, direct light only, at 1024^2 and 3500^2 (about 12 M texels, the stu
 Each size runs in its own subprocess so that its peak memory (ru_maxrss) is its own. Per size
 it prints texels, rays per effect, the direct pass's rays/s, wall time per stage (load, unwrap,
 bvh, raster incl. anti-leak, lighting, write) and peak memory; and, in the same process on the
-same machine, the raw embreex occlusion-ray rate (jaxlm.baker.trace.raw_occlusion_rate: random rays
+same machine, the raw embreex occlusion-ray rate (jaxlm.baker.trace.raw_ray_rate: random rays
 through the level; --raw-repeats runs before and as many after the bake, median), the ceiling
 of this stack. The direct pass traces in Embree packets of 8 (jaxlm.baker.embree), which embreex does
 not offer, so it can pass that ceiling. Three more rates tell where time goes: "in trace", the
@@ -38,7 +38,7 @@ from jaxlm.reference.scenes import MONASTERY_SCENE
 
 
 def bake_ray_rate(tracer, scene, samples, total_rays: int, max_rays: int = 4_000_000) -> float:
-    """Bare embreex rate (jaxlm.baker.trace.occlusion_rate) on the bake's own shadow rays: those of
+    """Bare embreex rate (jaxlm.baker.trace.ray_rate) on the bake's own shadow rays: those of
     every k-th delta-pass chunk (k so that about max_rays rays are replayed), each chunk's rays
     in the bake's order (light by light; jaxlm.baker.kernels.delta_light_rays builds the same rays as
     the pass); total_rays: the bake's delta rays."""
@@ -48,7 +48,7 @@ def bake_ray_rate(tracer, scene, samples, total_rays: int, max_rays: int = 4_000
     from jaxlm.baker.kernels import delta_light_rays
     from jaxlm.baker.lighting import DELTA_CHUNK
     from jaxlm.baker.plan import make_plan
-    from jaxlm.baker.trace import occlusion_rate
+    from jaxlm.baker.trace import ray_rate
 
     lights = DeltaLights.of(make_plan(scene))
     n = len(samples.position)
@@ -62,7 +62,7 @@ def bake_ray_rate(tracer, scene, samples, total_rays: int, max_rays: int = 4_000
                                                                 tracer.eps(position))
             rays.append((origin, direction.astype(np.float32), tmax))
     origin, direction, tmax = (np.concatenate(parts) for parts in zip(*rays))
-    return occlusion_rate(tracer, origin, direction, tmax)
+    return ray_rate(tracer, origin, direction, tmax)
 
 
 def child(size: int, scene_path: str, threads: int | None, out: str | None, raw_repeats: int) -> dict:
@@ -70,25 +70,25 @@ def child(size: int, scene_path: str, threads: int | None, out: str | None, raw_
     from jaxlm.baker.bake import bake_scene
     from jaxlm.baker.io import write_baked
     from jaxlm.baker.scene import load_scene, with_settings
-    from jaxlm.baker.trace import Tracer, raw_occlusion_rate
+    from jaxlm.baker.trace import Tracer, raw_ray_rate
 
     t0 = time.perf_counter()
     scene = with_settings(load_scene(scene_path), resolution=size, bounces=0)
     load_s = time.perf_counter() - t0
     # The machine is shared: raw rates are taken before and after the bake, median of all.
     tracer = Tracer(scene.vertices, scene.faces, threads=threads)
-    raw = [raw_occlusion_rate(tracer, seed=i) for i in range(raw_repeats)]
+    raw = [raw_ray_rate(tracer, seed=i) for i in range(raw_repeats)]
     result = bake_scene(scene, progress=False, threads=threads, log=None)
     stages = {"load": load_s, **result.timings}
     if out:
         t0 = time.perf_counter()
         write_baked(out, result.baked())
         stages["write"] = time.perf_counter() - t0
-    raw += [raw_occlusion_rate(tracer, seed=raw_repeats + i) for i in range(raw_repeats)]
+    raw += [raw_ray_rate(tracer, seed=raw_repeats + i) for i in range(raw_repeats)]
     # the same random rays in jaxlm.baker.embree's packets of 8 (what the direct pass traces with)
-    packets = [raw_occlusion_rate(tracer, seed=i, packets=True) for i in range(raw_repeats)]
+    packets = [raw_ray_rate(tracer, seed=i, packets=True) for i in range(raw_repeats)]
     # the same ceiling on rays like the bake's: leaving the samples into their hemisphere
-    surface = [raw_occlusion_rate(tracer, seed=i, position=result.samples.position,
+    surface = [raw_ray_rate(tracer, seed=i, position=result.samples.position,
                                   normal=result.samples.normal) for i in range(raw_repeats)]
     bare = [bake_ray_rate(tracer, scene, result.samples, result.rays.get("delta", 0))
             for _ in range(raw_repeats)]
@@ -130,7 +130,7 @@ def print_table(rows: list[dict]) -> None:
               f"{r['peak_rss_gb']:>8.2f}")
     print("direct Mray/s: delta-pass rays per wall second of the pass; in trace: the same rays "
           "counting only time inside its tracing loop (ray building + Embree packets);\nraw: "
-          "jaxlm.baker.trace.raw_occlusion_rate (random rays in the level's bounding box, median); "
+          "jaxlm.baker.trace.raw_ray_rate (random rays in the level's bounding box, median); "
           "ratio = direct / raw;\nsurf. raw: the same on rays "
           "leaving random samples into their normal's hemisphere (like the bake's shadow rays);\nbake "
           "bare: the bake's own shadow rays (every k-th chunk, ~4 M rays) traced by bare embreex "

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from jaxlm.baker.trace import Tracer, raw_occlusion_rate
+from jaxlm.baker.trace import Tracer, raw_ray_rate
 from lighting_scenes import box, merge, quad
 
 
@@ -71,11 +71,14 @@ def test_empty_scene_hits_nothing():
     assert (tracer.intersect(o, np.ones((1, 3), np.float32), None, "x").face == -1).all()
 
 
-def test_raw_occlusion_rate_is_a_positive_rate():
+def test_raw_ray_rate_is_a_positive_rate():
     tracer = _tracer()
-    rate = raw_occlusion_rate(tracer, n=100_000)
+    rate = raw_ray_rate(tracer, n=100_000)
     position = np.array([[0.0, 0.0, 0.0], [0.5, 0.5, 0.0]])
     normal = np.array([[0.0, 0.0, 1.0], [0.0, 0.0, 1.0]])
-    surface = raw_occlusion_rate(tracer, n=100_000, position=position, normal=normal)
+    surface = raw_ray_rate(tracer, n=100_000, position=position, normal=normal)
+    grouped = raw_ray_rate(tracer, n=100_000, position=position, normal=normal, closest=True,
+                           per_origin=64)
     assert np.isfinite(rate) and rate > 1e4 and np.isfinite(surface) and surface > 1e4
+    assert np.isfinite(grouped) and grouped > 1e4
     assert tracer.rays == {}          # the ceiling is not counted as the bake's rays

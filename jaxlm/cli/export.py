@@ -12,6 +12,7 @@ def add_source_options(p) -> None:
     p.add_argument("--identity", metavar="OUT_IDENTITY",
                    help="an identity-layout OUT of the same baked.npz (`jaxlm optimize --layout identity`) "
                         "to include for comparison (default: encode it now, unless OUT is identity)")
+    p.add_argument("--no-identity", action="store_true", help="leave the identity layout out")
     p.add_argument("--validate", choices=VALIDATE, default="auto",
                    help="check the GLB with the Khronos glTF validator (node + npm gltf-validator, "
                         "installed by scripts/setup.sh): always, auto (when installed), never; a GLB "
@@ -28,7 +29,6 @@ def register(subparsers) -> None:
                     "validator accepted it.")
     add_source_options(p)
     p.add_argument("-o", "--output", required=True, help="the .glb file to write")
-    p.add_argument("--no-identity", action="store_true", help="leave the identity layout out")
     p.add_argument("--float", action="store_true",
                    help="also store the float texels (10 float32 planes of the baked atlas)")
     p.set_defaults(func=run)

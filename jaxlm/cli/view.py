@@ -32,7 +32,8 @@ def run(args) -> int:
     from jaxlm.rendering import parse_camera
     from jaxlm.viewer import view_file
 
-    result = view_file(args.baked, args.out, args.output, identity_dir=args.identity, size=parse_size(args.size),
+    result = view_file(args.baked, args.out, args.output, identity_dir=args.identity,
+                       with_identity=not args.no_identity, size=parse_size(args.size),
                        camera=parse_camera(args.camera) if args.camera else None, force=args.force,
                        validate=args.validate, log=echo)
     echo(f"jaxlm view: wrote {result.path}/index.html (open it in a browser)")

@@ -39,14 +39,18 @@ class ExportResult:
     validation: Validation | None
 
 
-def identity_for(baked: Baked, shipped: Optimized, identity: Optimized | None) -> Optimized | None:
+def identity_for(baked: Baked, shipped: Optimized, identity: Optimized | None,
+                 log: Callable[[str], None] | None = None) -> Optimized | None:
     """The identity layout to export beside `shipped`: none when shipped is identity itself,
-    `identity` when given (checked against `baked`), else encoded now (jaxlm.pipeline)."""
+    `identity` when given (checked against `baked`), else encoded now (jaxlm.pipeline; a
+    line to `log` first)."""
     if shipped.layout == IDENTITY:
         return None
     if identity is None:
         from jaxlm.pipeline import optimize
 
+        if log:
+            log("encoding the identity layout for comparison (give --identity OUT_IDENTITY to reuse one)")
         return optimize(baked, layout=IDENTITY, progress=False)
     if identity.layout != IDENTITY:
         raise JaxlmError(f"{identity.source}: is layout {identity.layout!r}, not an identity output")
@@ -84,7 +88,7 @@ def export(baked: Baked, shipped: Optimized, output: str | os.PathLike, *, ident
     shipped.check_baked(baked)
     if validate == "always":
         require_validator()   # before any work
-    comparison = identity_for(baked, shipped, identity) if with_identity else None
+    comparison = identity_for(baked, shipped, identity, log) if with_identity else None
     blob = glb_bytes(baked, shipped, comparison, include_float=include_float)
     layouts = (shipped.layout or "unknown",) + ((IDENTITY,) if comparison is not None else ())
     validation = None

@@ -110,7 +110,7 @@ def view(baked: Baked, shipped: Optimized, out_dir: str | os.PathLike, *, identi
         raise JaxlmError(f"viewer size {size[0]}x{size[1]}: each side must lie in 1..8192")
     check_output(out_dir, inputs=inputs, kind=KIND, force=force, what="-o")
     shipped.check_baked(baked)
-    comparison = identity_for(baked, shipped, identity) if with_identity else None
+    comparison = identity_for(baked, shipped, identity, log) if with_identity else None
     camera = camera or default_camera(baked, size)
     exposure = exposures(baked, camera, size)
     layouts = {"shipped": shipped, **({"identity": comparison} if comparison is not None else {})}

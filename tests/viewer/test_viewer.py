@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from browser import VIEWS, ViewerPage, browser, compare, serve, skip_without_browser
+from jaxlm.cli import main
 from jaxlm.contracts.baked import Baked
 from jaxlm.contracts.optimized import Optimized
 from jaxlm.rendering import BACKGROUND, render_all
@@ -159,3 +160,19 @@ def test_real_bakes_match_render_in_every_view(chromium, level_name, request, tm
         page.click("camera-reset")
         assert (page.pixels() == home).all()
         assert page.problems() == []
+
+
+def test_cli_writes_the_viewer_folder_and_replaces_only_a_viewer(box, tmp_path, capsys):
+    baked, _, folder = box
+    baked_path = tmp_path / "baked.npz"
+    baked.save(baked_path)
+    args = ["view", str(baked_path), str(folder / "out"), "--no-identity", "--size", "64x48", "--validate", "never"]
+    assert main([*args, "-o", str(tmp_path / "v")]) == 0
+    assert "index.html" in capsys.readouterr().out
+    assert 'width="64" height="48"' in (tmp_path / "v" / "index.html").read_text()
+    assert main([*args, "-o", str(tmp_path / "v")]) == 0          # an earlier viewer: replaced
+    (tmp_path / "mine").mkdir()
+    (tmp_path / "mine" / "notes.txt").write_text("keep")
+    assert main([*args, "-o", str(tmp_path / "mine")]) == 2       # not a viewer: refused
+    assert "not a jaxlm view output" in capsys.readouterr().err
+    assert [p.name for p in (tmp_path / "mine").iterdir()] == ["notes.txt"]

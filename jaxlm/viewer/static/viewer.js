@@ -470,7 +470,7 @@ function notice(text, error = false) {
   element.classList.toggle("error", error);
 }
 
-async function loadFallback(extension) {
+async function loadFallback() {
   const bytes = await loadFile(META.fallback.file);
   const planes = {};
   for (const [role, maps] of Object.entries(META.fallback.planes)) {
@@ -484,7 +484,7 @@ async function start() {
   const glb = parseGlb(await loadFile(META.glb));
   const probe = document.createElement("canvas").getContext("webgl2");
   const bptc = probe !== null && probe.getExtension("EXT_texture_compression_bptc") !== null;
-  const fallback = bptc ? null : await loadFallback(glb.json.extensions.JAXLM_lightmap);
+  const fallback = bptc ? null : await loadFallback();
   if (!bptc) notice("EXT_texture_compression_bptc is missing in this browser: showing decoded half floats instead of the BC6H/BC7 blocks");
   const viewer = new Viewer(document.getElementById("view"), glb, fallback);
   for (const b of document.querySelectorAll("[data-view]")) b.addEventListener("click", () => { viewer.show(b.dataset.view); });

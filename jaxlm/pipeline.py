@@ -17,11 +17,20 @@ Layouts:
   multiples of 4; empty pixels take their nearest texel's value (nearest-neighbour
   dilation), so blocks on chart borders stay as uniform as their texels allow. This is the
   baseline users have today.
+- "blocks": the identity atlas's 4x4 blocks, shared whole (`share_blocks`): the exact merge
+  (BLOCK_MERGE_METHOD, whatever `method` says: there are 16x fewer rows than texels, and the
+  fast merge's jitted rounds recompile for 480 channels) runs on blocks as rows of 16 x 30
+  values (the rule on every texel pair at the same position),
+  a uniform block (all 16 texels within the rule of their mean) compared as its flat mean;
+  then every baked texel is checked against its shared texel's mean and a block holding a
+  violating texel is split off on its own (repeated until none). The indirection holds one
+  entry per block (jaxlm.blocks.shared), 2 bits per texel instead of 32.
 
-Never worse than identity (`fallback`, on by default): a layout that takes more bytes than
-the identity layout with one config resident is checked against the identity layout's mean
-lighting RMSLE; when it loses on both, the identity layout is returned instead, and
-report.json "fallback" records the comparison either way.
+Never worse than identity (`fallback`, on by default): a layout that takes no fewer bytes
+than the identity layout with one config resident is checked against the identity layout's
+mean lighting RMSLE. A layout loses when it is no better on either; then the blocks layout is tried
+(unless it was the one asked for) and shipped if it does not lose, else the identity layout.
+report.json "fallback" records the comparisons either way.
 
 Errors (report.json "textures"), per texture, over all N input texels and 3 channels, each
 input texel compared with the decoded texture at its remap_xy:
@@ -41,6 +50,7 @@ headline); bc_vs_identity the payload-only ratio; dds_files = the written files 
 from __future__ import annotations
 
 import os
+from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
@@ -55,11 +65,13 @@ from jaxlm.contracts.dds import INDIRECTION_TEXEL_BYTES
 from jaxlm.contracts.errors import JaxlmError
 from jaxlm.contracts.merged import Merged
 from jaxlm.contracts.files import check_output
-from jaxlm.contracts.optimized import IDENTITY, KIND, Optimized, build_indirection
+from jaxlm.contracts.optimized import BLOCKS, IDENTITY, KIND, Optimized, build_indirection
 from jaxlm.contracts.stages import Stages
+from jaxlm.blocks import shared
 from jaxlm.merging import criterion
 
-LAYOUTS = ("optimized", "sorted", "identity")
+LAYOUTS = ("optimized", "sorted", "identity", BLOCKS)
+BLOCK_MERGE_METHOD = "exact"   # the blocks layout's merge of whole blocks (module doc)
 REL_FLOOR = 1e-3
 
 
@@ -152,11 +164,26 @@ def _merge(texels, *, layout, method, eps, abs_tol, seed, progress) -> Merged:
     return jaxlm.merging.merge(texels, method=method, eps=eps, abs_tol=abs_tol, seed=seed, progress=progress)
 
 
-def _blocks(merged: Merged, baked: Baked, layout, progress) -> tuple[np.ndarray, np.ndarray, tuple, dict]:
-    """(source (H', W') row of `merged` per pixel, remap_xy int32 (N, 2), (W', H'), stats)."""
-    if layout == "identity":
+@dataclass
+class Packing:
+    """A layout's packed atlas: source int64 (H', W'), per pixel a row of values float32 (R, 30)
+    (the merged texels, for the blocks layout followed by the values of slots no texel lands
+    on); remap_xy int32 (N, 2); size (W', H'); indirection uint16 (per texel or per block,
+    jaxlm.contracts.optimized) or None for identity; stats for report.json "blocks"."""
+
+    source: np.ndarray
+    values: np.ndarray
+    remap_xy: np.ndarray
+    size: tuple[int, int]
+    indirection: np.ndarray | None
+    stats: dict
+
+
+def _blocks(merged: Merged, baked: Baked, layout, progress) -> Packing:
+    """The blocks stage of the texel layouts ("optimized", "sorted", "identity")."""
+    if layout == IDENTITY:
         source, size = identity_layout(baked.texel_xy, baked.atlas_size)
-        return source, np.asarray(baked.texel_xy, np.int32), size, {}
+        return Packing(source, merged.merged, np.asarray(baked.texel_xy, np.int32), size, None, {})
     group, means = merged.group, merged.merged
     # A baked pixel per merged texel (its first member's) for the spatial start.
     first = np.empty(len(means), np.int64)
@@ -165,7 +192,92 @@ def _blocks(merged: Merged, baked: Baked, layout, progress) -> tuple[np.ndarray,
     source, pixel, size = block_layout(a.order, len(means))
     stats = dict(a.stats)
     stats["passes"] = [vars(p) for p in a.passes]
-    return source, pixel[group], size, stats
+    remap_xy = pixel[group]
+    return Packing(source, means, remap_xy, size, build_indirection(remap_xy, baked.texel_xy, baked.atlas_size),
+                   stats)
+
+
+# --------------------------------------------------------------------------- the blocks layout
+@dataclass
+class BlockSharing:
+    """Which original 4x4 block shares whose content: unique int64 (B,) block -> unique block
+    (jaxlm.blocks.shared numbering); rows int64 (B, 16) the texel (or, at an empty pixel, the
+    nearest texel) at each position; block, position int64 (N,) of every texel; grid (bw, bh)."""
+
+    unique: np.ndarray
+    rows: np.ndarray
+    block: np.ndarray
+    position: np.ndarray
+    grid: tuple[int, int]
+    stats: dict
+
+
+def share_blocks(baked: Baked, *, eps: float, abs_tol: float, seed: int,
+                 progress: bool) -> tuple[Merged, BlockSharing]:
+    """The blocks layout's merge stage (module doc): the texels' Merged (group: the shared
+    texel of each texel, merged: their float64 means as float32, valid under the rule) and the
+    sharing itself."""
+    texels = baked.texels
+    size = round_up4(baked.atlas_size)
+    grid = (size[0] // 4, size[1] // 4)
+    rows = shared.atlas_blocks(fill_index(baked.texel_xy, size)[..., None])[..., 0]      # (B, 16)
+    values = texels[rows]                                                                  # (B, 16, 30)
+    means = values.mean(axis=1, dtype=np.float64)
+    uniform = criterion.members_ok(values, means[:, None, :], eps, abs_tol).all(axis=1)
+    keys = shared.collapse_uniform(values, means, uniform)
+    del values
+    unique = jaxlm.merging.merge(keys, method=BLOCK_MERGE_METHOD, eps=eps, abs_tol=abs_tol, seed=seed,
+                                 progress=progress).group
+    block, position = shared.texel_blocks(baked.texel_xy, grid[0])
+    unique, split, group, texel_means = _split_violating(texels, unique, block, position, eps, abs_tol)
+    stats = {"blocks": len(rows), "unique_blocks": int(unique.max()) + 1, "uniform_blocks": int(uniform.sum()),
+             "split_blocks": split, "method": BLOCK_MERGE_METHOD}
+    stats["block_reduction"] = 1 - stats["unique_blocks"] / stats["blocks"]
+    merged = Merged(group, texel_means.astype(np.float32), eps, abs_tol, stats, source="the blocks merge")
+    return merged, BlockSharing(unique, rows, block, position, grid, stats)
+
+
+def _split_violating(texels: np.ndarray, unique: np.ndarray, block: np.ndarray, position: np.ndarray,
+                     eps: float, abs_tol: float) -> tuple[np.ndarray, int, np.ndarray, np.ndarray]:
+    """Make a block sharing valid texel by texel: (unique int64 (B,), blocks split off, texel
+    group int32 (N,), its float64 means (M, 30)). A texel's group is its shared slot; a block
+    holding a texel outside the rule of its slot's mean gets a unique block of its own, until
+    none is left (a block alone is always valid: one texel per slot)."""
+    unique = criterion.compact(unique).astype(np.int64)
+    split = 0
+    while True:
+        group = criterion.compact(shared.slot_ids(unique, block, position))
+        means = criterion.group_means(texels, group)
+        bad = np.unique(block[criterion.member_violations(texels, group, means, eps, abs_tol)])
+        if not len(bad):
+            return unique, split, group, means
+        split += len(bad)
+        unique = unique.copy()
+        unique[bad] = unique.max() + 1 + np.arange(len(bad))
+        unique = criterion.compact(unique).astype(np.int64)
+
+
+def block_packing(merged: Merged, baked: Baked, sharing: BlockSharing) -> Packing:
+    """The blocks layout's blocks stage: the unique blocks in the packed atlas (Z-order cells),
+    a slot no texel lands on holding the mean of its blocks' dilated values there, and the
+    per-block indirection."""
+    cells, grid, indirection = shared.packed_layout(sharing.unique, sharing.grid)
+    n_slots = blocks.BLOCK * len(cells)
+    texel_slot = shared.slot_ids(sharing.unique, sharing.block, sharing.position)
+    slot_rows = np.full(n_slots, -1, np.int64)
+    slot_rows[texel_slot] = merged.group
+    empty = np.flatnonzero(slot_rows < 0)
+    if len(empty):
+        every_slot = shared.slot_ids(sharing.unique, np.arange(len(sharing.rows))[:, None],
+                                     np.arange(blocks.BLOCK)[None, :]).ravel()
+        dilated = criterion.group_means(baked.texels[sharing.rows.ravel()], every_slot, n_slots)
+        slot_rows[empty] = len(merged.merged) + np.arange(len(empty))
+        values = np.concatenate([merged.merged, dilated[empty].astype(np.float32)])
+    else:
+        values = merged.merged
+    source = shared.packed_source(slot_rows, cells, grid)
+    return Packing(source, values, shared.slot_pixels_of(texel_slot, cells), (4 * grid[0], 4 * grid[1]),
+                   indirection, dict(sharing.stats))
 
 
 def optimize(baked: Baked, *, eps: float = criterion.DEFAULT_EPS, abs_tol: float = criterion.DEFAULT_ABS_TOL,
@@ -176,10 +288,10 @@ def optimize(baked: Baked, *, eps: float = criterion.DEFAULT_EPS, abs_tol: float
 
     progress: tqdm bars (and, without `log`, the stage lines through tqdm.write); log: where
     the stage lines go; on_stage(name, seconds) as each stage ends. fallback: never return
-    something worse than the identity layout — where `layout` takes more bytes than identity
-    with one config resident and also has the higher mean lighting RMSLE, say so and return
-    the identity layout instead (report.json "fallback" records both). Raises JaxlmError on
-    bad input or options.
+    something worse than the identity layout — where `layout` takes no fewer bytes than
+    identity with one config resident and has no lower mean lighting RMSLE, say so and return
+    the blocks layout if it does not lose that way too, else the identity layout
+    (report.json "fallback" records the comparisons). Raises JaxlmError on bad input or options.
     """
     eps, abs_tol = check_options(eps, abs_tol, method, layout, seed)
     baked.validate()
@@ -188,25 +300,56 @@ def optimize(baked: Baked, *, eps: float = criterion.DEFAULT_EPS, abs_tol: float
     log = log or (tqdm.write if progress else None)
     options = dict(eps=eps, abs_tol=abs_tol, method=method, seed=seed, progress=progress)
     chosen = _optimize(baked, Stages("jaxlm optimize", log=log, on_stage=on_stage), layout=layout, **options)
-    sizes = chosen.report["bytes"]
-    if not fallback or layout == IDENTITY or sizes["total_one"] <= sizes["identity_one"]:
+    if not fallback or layout == IDENTITY or _fewer_bytes(chosen.report):
         return chosen
     stages = Stages("jaxlm optimize (identity check)", log=log, on_stage=on_stage)
     identity = _optimize(baked, stages, layout=IDENTITY, **options)
-    worse = chosen.report["mean_rmsle_lighting"] > identity.report["mean_rmsle_lighting"]
-    record = {"layout": layout, "total_one": sizes["total_one"], "identity_one": sizes["identity_one"],
-              "mean_rmsle_lighting": chosen.report["mean_rmsle_lighting"],
+    record = {"layout": layout, "identity_one": identity.report["bytes"]["identity_one"],
               "identity_mean_rmsle_lighting": identity.report["mean_rmsle_lighting"],
-              "shipped": IDENTITY if worse else layout}
-    if not worse:
-        chosen.report["fallback"] = record
-        return chosen
-    stages.say(f"layout {layout} loses to identity on both bytes with one config resident "
-               f"({sizes['total_one']} > {sizes['identity_one']}) and mean lighting RMSLE "
-               f"({record['mean_rmsle_lighting']:.5f} > {record['identity_mean_rmsle_lighting']:.5f}): "
-               f"writing the identity layout instead")
+              **_standing(chosen.report), "candidates": {}}
+    candidates = [chosen] + ([] if layout == BLOCKS else
+                             [lambda: _optimize(baked, Stages("jaxlm optimize (blocks check)", log=log,
+                                                              on_stage=on_stage), layout=BLOCKS, **options)])
+    for candidate in candidates:
+        candidate = candidate() if callable(candidate) else candidate
+        name = candidate.report["layout"]
+        record["candidates"][name] = _standing(candidate.report)
+        if not _loses(candidate.report, identity.report):
+            record["shipped"] = name
+            if name != layout:
+                stages.say(f"layout {layout} loses to identity on both bytes with one config resident and mean "
+                           f"lighting RMSLE: writing the {name} layout instead "
+                           f"({_standing_line(candidate.report, identity.report)})")
+            candidate.report["fallback"] = record
+            return candidate
+        stages.say(f"layout {name} loses to identity on both bytes with one config resident and mean lighting "
+                   f"RMSLE ({_standing_line(candidate.report, identity.report)})")
+    stages.say("writing the identity layout instead")
+    record["shipped"] = IDENTITY
     identity.report["fallback"] = record
     return identity
+
+
+def _standing(report: dict) -> dict:
+    """What the fallback compares of a layout's report: one-config bytes and mean lighting RMSLE."""
+    return {"total_one": report["bytes"]["total_one"], "mean_rmsle_lighting": report["mean_rmsle_lighting"]}
+
+
+def _standing_line(report: dict, identity: dict) -> str:
+    """`_standing` of a report against identity's, as text."""
+    return (f"{report['bytes']['total_one']} vs {identity['bytes']['total_one']} bytes, RMSLE "
+            f"{report['mean_rmsle_lighting']:.5f} vs {identity['mean_rmsle_lighting']:.5f}")
+
+
+def _fewer_bytes(report: dict) -> bool:
+    """Whether a layout takes fewer bytes than the identity layout with one config resident."""
+    return report["bytes"]["total_one"] < report["bytes"]["identity_one"]
+
+
+def _loses(report: dict, identity: dict) -> bool:
+    """Whether the identity layout is at least as good as a layout on both one-config bytes and
+    mean lighting RMSLE (a tie on both goes to identity: it needs no indirection)."""
+    return not _fewer_bytes(report) and report["mean_rmsle_lighting"] >= identity["mean_rmsle_lighting"]
 
 
 def _optimize(baked: Baked, stages: Stages, *, layout: str, eps: float, abs_tol: float, method: str,
@@ -214,11 +357,17 @@ def _optimize(baked: Baked, stages: Stages, *, layout: str, eps: float, abs_tol:
     """One layout of `optimize` (checked options, validated non-empty baked), timed in `stages`."""
     texels = baked.texels
     n = len(texels)
-    merged = stages.run("merge", _merge, texels, layout=layout, method=method, eps=eps, abs_tol=abs_tol,
-                        seed=seed, progress=progress)
+    if layout == BLOCKS:
+        merged, sharing = stages.run("merge", share_blocks, baked, eps=eps, abs_tol=abs_tol, seed=seed,
+                                     progress=progress)
+        packing = stages.run("blocks", block_packing, merged, baked, sharing)
+    else:
+        merged = stages.run("merge", _merge, texels, layout=layout, method=method, eps=eps, abs_tol=abs_tol,
+                            seed=seed, progress=progress)
+        packing = stages.run("blocks", _blocks, merged, baked, layout, progress)
     m = len(merged.merged)
     stages.say(f"merge: N={n} M={m} reduction={1 - m / n:.2%} ({stages.seconds['merge']:.1f} s)")
-    source, remap_xy, (w, h), block_stats = stages.run("blocks", _blocks, merged, baked, layout, progress)
+    remap_xy, (w, h), indirection = packing.remap_xy, packing.size, packing.indirection
     stages.say(f"blocks: atlas {w}x{h} ({stages.seconds['blocks']:.1f} s)")
 
     encoded, textures = {}, {}
@@ -226,7 +375,7 @@ def _optimize(baked: Baked, stages: Stages, *, layout: str, eps: float, abs_tol:
     for name in tqdm(TEXTURES, desc="encode", unit="texture", disable=None if progress else True):
         direction, columns = is_direction(name), texture_columns(name)
         with stages.stage("encode"):
-            image = merged.merged[:, columns][source]                           # (H', W', 3)
+            image = packing.values[:, columns][packing.source]                  # (H', W', 3)
             enc = bc.encode_texture(image, kind="direction" if direction else "lighting")
         with stages.stage("decode_errors"):
             decoded = bc.decode_texture(enc)[remap_xy[:, 1], remap_xy[:, 0]]
@@ -237,18 +386,17 @@ def _optimize(baked: Baked, stages: Stages, *, layout: str, eps: float, abs_tol:
         stages.say(f"encode {name}: format {enc.dxgi_format}, rmsle={textures[name]['rmsle']:.5f}")
 
     id_w, id_h = round_up4(baked.atlas_size)
-    indirection = None if layout == IDENTITY else build_indirection(remap_xy, baked.texel_xy, baked.atlas_size)
     ind_bytes = 0 if indirection is None else indirection[..., 0].size * INDIRECTION_TEXEL_BYTES
     sizes = residency_bytes({t: v["bytes"] for t, v in textures.items()}, ind_bytes, id_w * id_h)
     stages.seconds["total"] = stages.total()
     report = {
-        "baked": baked.source, "layout": layout, "method": method if layout != "identity" else None,
+        "baked": baked.source, "layout": layout, "method": {IDENTITY: None, BLOCKS: BLOCK_MERGE_METHOD}.get(layout, method),
         "seed": seed, "eps": eps, "abs_tol": abs_tol,
         "N": n, "M": m, "reduction": 1 - m / n,
         "atlas_size": [w, h], "baked_atlas_size": [int(s) for s in baked.atlas_size],
         "bytes": {"raw_float32": n * N_CHANNELS * 4, **sizes},
         **summarize(textures), "textures": textures, "times_s": stages.seconds,
-        "merge": merged.stats, "blocks": block_stats,
+        "merge": merged.stats, "blocks": packing.stats,
     }
     stages.say(f"{bytes_summary(sizes)}, mean lighting RMSLE {report['mean_rmsle_lighting']:.5f}, "
                f"total {stages.seconds['total']:.1f} s")

@@ -7,8 +7,10 @@ Checks, each failure one line in the returned list:
   distinct pixels (group -> pixel is injective);
 - the DDS files: present, decoded by imagecodecs.dds_decode (bcdec, not jaxlm's decoder),
   atlas-sized, DX10 format 95 for lighting and 96 or 98 for directions;
-- indirection.dds (every layout but identity): R16G16_UINT of the baked atlas size, equal to
-  the indirection rebuilt from remap_xy and the baked texel_xy; a missing one, or one of
+- indirection.dds (every layout but identity): R16G16_UINT of the baked atlas size (per
+  texel, or per 4x4 block for the blocks layout), inside the packed atlas, sending every
+  baked texel to its remap_xy; a per-texel one equal pixel by pixel to the indirection
+  rebuilt from remap_xy and the baked texel_xy (padding too); a missing one, or one of
   another size, is a JaxlmError (the output cannot be sampled at all);
 - the errors: recomputed from those decodes against the baked texels (jaxlm.pipeline's
   definitions) and compared with report.json, as are N, M, formats and byte counts (payload, indirection, resident totals).
@@ -27,7 +29,8 @@ from jaxlm.contracts.channels import N_CHANNELS, TEXTURES, is_direction, texture
 from jaxlm.contracts.dds import DIRECTION_FORMATS, HEADER_BYTES, LIGHTING_FORMATS, decode_dds, dds_format
 from jaxlm.contracts.errors import JaxlmError
 from jaxlm.contracts.files import load_npz
-from jaxlm.contracts.optimized import INDIRECTION, build_indirection, load_indirection
+from jaxlm.contracts.optimized import (BLOCK_SIDE, BLOCKS, INDIRECTION, build_indirection, indirection_shape,
+                                       load_indirection, packed_pixels)
 from jaxlm.merging import criterion
 from jaxlm.pipeline import residency_bytes, round_up4, summarize, texture_errors
 
@@ -65,23 +68,36 @@ def check_remap(group: np.ndarray, remap_xy: np.ndarray, n_groups: int, size) ->
 
 
 def read_indirection_for(out: Path, layout, baked: Baked) -> np.ndarray | None:
-    """OUT/indirection.dds as uint16 (H, W, 2), None for an identity layout without one.
-    JaxlmError when it is missing (another layout), unreadable, or not the baked atlas's size."""
+    """OUT/indirection.dds as uint16 (rows, columns, 2), None for an identity layout without
+    one. JaxlmError when it is missing (another layout), unreadable, or not of the baked
+    atlas's size (indirection_shape of the layout)."""
     indirection = load_indirection(out, layout)
     w, h = (int(s) for s in baked.atlas_size)
-    if indirection is not None and indirection.shape[:2] != (h, w):
+    rows, columns = indirection_shape(layout, baked.atlas_size)
+    if indirection is not None and indirection.shape[:2] != (rows, columns):
+        per = f" (per 4x4 block: {columns}x{rows})" if layout == BLOCKS else ""
         raise JaxlmError(f"{out / INDIRECTION}: {indirection.shape[1]}x{indirection.shape[0]}, "
-                         f"the baked atlas is {w}x{h}")
+                         f"the baked atlas is {w}x{h}{per}")
     return indirection
 
 
-def check_indirection(indirection: np.ndarray | None, baked: Baked, remap_xy: np.ndarray, size) -> list[str]:
-    """Problems of an indirection (uint16 (H, W, 2) or None) against the one rebuilt from
-    remap_xy and the baked texel_xy: inside the packed atlas `size`, equal pixel by pixel."""
+def check_indirection(indirection: np.ndarray | None, layout, baked: Baked, remap_xy: np.ndarray,
+                      size) -> list[str]:
+    """Problems of an indirection (uint16 (rows, columns, 2) or None) of `layout`: inside the
+    packed atlas `size`, sending each baked texel to its remap_xy, and a per-texel one equal
+    pixel by pixel to the one rebuilt from remap_xy and the baked texel_xy."""
     if indirection is None:
         return []
-    if (indirection[..., 0] >= size[0]).any() or (indirection[..., 1] >= size[1]).any():
+    limit = np.asarray(size) // BLOCK_SIDE if layout == BLOCKS else np.asarray(size)
+    if (indirection[..., 0] >= limit[0]).any() or (indirection[..., 1] >= limit[1]).any():
         return [f"{INDIRECTION}: points outside the {size[0]}x{size[1]} packed atlas"]
+    px, py = packed_pixels(indirection, layout, baked.texel_xy[:, 0], baked.texel_xy[:, 1])
+    astray = (px != remap_xy[:, 0]) | (py != remap_xy[:, 1])
+    if astray.any():
+        return [f"{INDIRECTION}: sends {int(astray.sum())} baked texels elsewhere than remap_xy "
+                f"(first row {int(np.argmax(astray))})"]
+    if layout == BLOCKS:   # blocks without a texel point at their own packed copy: nothing to rebuild
+        return []
     wrong = (indirection != build_indirection(remap_xy, baked.texel_xy, baked.atlas_size)).any(axis=2)
     if wrong.any():
         y, x = np.argwhere(wrong)[0]
@@ -134,7 +150,7 @@ def verify(baked: Baked | str | os.PathLike, out_dir: str | os.PathLike) -> list
     remap_problems = check_remap(group, remap_xy, len(merged), size)
     if remap_problems:  # the texture checks read through the remap
         return problems + remap_problems
-    problems += check_indirection(indirection, baked, remap_xy, size)
+    problems += check_indirection(indirection, report.get("layout"), baked, remap_xy, size)
     return problems + _check_textures(out, report, texels, remap_xy, size, indirection, baked.atlas_size)
 
 

@@ -263,7 +263,7 @@ def test_bytes_count_the_indirection_in_both_residency_cases(outputs, layout):
     b = report["bytes"]
     w, h = small_baked()["atlas_size"]
     iw, ih = round_up4((w, h))
-    ind = 0 if layout == "identity" else 4 * w * h
+    ind = {"identity": 0, "blocks": 4 * (iw // 4) * (ih // 4)}.get(layout, 4 * w * h)   # R16G16 per texel or block
     assert b["indirection"] == ind
     assert b["total_both"] == b["bc"] + ind and b["total_one"] == b["bc"] // 2 + ind
     assert b["identity_both"] == 10 * iw * ih and b["identity_one"] == 5 * iw * ih
@@ -282,19 +282,43 @@ def test_cli_summary_names_both_residency_cases(baked_file, tmp_path, capsys):
     assert "hq+lq resident" in last and "with one config" in last and "indirection" in last
 
 
-def test_a_layout_worse_than_identity_on_bytes_and_error_ships_identity():
-    """The box of synthetic_baked: smooth charts BC-encode well in place, while the sorted
-    layout pays 4 bytes a texel of indirection and mixes neighbours: identity wins both."""
+def test_a_layout_worse_than_identity_on_bytes_and_error_ships_blocks_where_that_does_not_lose():
+    """The box of synthetic_baked, three of its walls flat: smooth charts BC-encode well in
+    place, while the sorted layout pays 4 bytes a texel of indirection and mixes neighbours:
+    identity beats it on both. The blocks layout shares the flat walls' blocks for fewer
+    bytes at identity's error: it is shipped."""
     from synthetic_baked import synthetic_baked
 
-    baked = Baked.from_arrays(synthetic_baked(chart=12, pad=1))
+    arrays = synthetic_baked(chart=12, pad=2)
+    arrays["texels"][:3 * 144] = arrays["texels"][:3 * 144].mean(axis=0)   # walls 0-2: 144 texels each
+    baked = Baked.from_arrays(arrays)
     lines = []
     shipped = optimize(baked, layout="sorted", progress=False, log=lines.append)
     kept = optimize(baked, layout="sorted", progress=False, fallback=False)
+    blocks = optimize(baked, layout="blocks", progress=False, fallback=False)
     record = shipped.report["fallback"]
-    assert shipped.report["layout"] == "identity" and shipped.indirection is None
-    assert record["shipped"] == "identity" and record["layout"] == "sorted"
+    assert record["layout"] == "sorted" and record["shipped"] == "blocks" == shipped.report["layout"]
     assert record["total_one"] == kept.report["bytes"]["total_one"] > record["identity_one"]
     assert record["mean_rmsle_lighting"] == kept.report["mean_rmsle_lighting"] > record["identity_mean_rmsle_lighting"]
+    assert record["candidates"]["blocks"]["total_one"] == blocks.report["bytes"]["total_one"] < record["identity_one"]
+    np.testing.assert_array_equal(shipped.indirection, blocks.indirection)
     assert any("loses to identity on both" in line for line in lines)
+    assert any("writing the blocks layout instead" in line for line in lines)
     assert kept.report["layout"] == "sorted" and "fallback" not in kept.report
+
+
+def test_where_blocks_loses_too_the_identity_layout_ships():
+    """Noise texels on a full atlas: no two blocks alike, so the blocks layout is identity's
+    blocks plus an indirection (more bytes, the same error), and sorted mixes neighbours."""
+    arrays = small_baked()
+    rng = np.random.default_rng(3)
+    arrays["texels"] = np.abs(rng.normal(1.0, 0.5, arrays["texels"].shape)).astype(np.float32)
+    baked = Baked.from_arrays(arrays)
+    lines = []
+    shipped = optimize(baked, layout="sorted", progress=False, log=lines.append)
+    record = shipped.report["fallback"]
+    assert shipped.report["layout"] == "identity" == record["shipped"] and shipped.indirection is None
+    assert record["candidates"]["blocks"]["total_one"] > record["identity_one"]
+    assert record["candidates"]["blocks"]["mean_rmsle_lighting"] >= record["identity_mean_rmsle_lighting"]
+    assert any("layout blocks loses to identity on both" in line for line in lines)
+    assert any("writing the identity layout instead" in line for line in lines)

@@ -466,15 +466,82 @@ def test_shipped_shaders_use_the_bakers_basis_and_compile(language, tmp_path):
                 "in vec2 uv; out vec4 color;\nvoid main() {\n"
                 "  JaxlmLightmap a = jaxlmSampleIndirect(uv, ind, m0, m1, m2, m3, m4, 2.0, -1.0);\n"
                 "  JaxlmLightmap b = jaxlmSampleIdentity(uv, vec2(1.0), m0, m1, m2, m3, m4, 2.0, -1.0);\n"
-                "  color = vec4(jaxlmShade(a, vec3(0, 0, 1)) + jaxlmShade(b, vec3(0, 0, 1)), 1.0);\n}\n")
+                "  JaxlmLightmap c = jaxlmSampleBlocks(uv, ivec2(84, 56), ind, m0, m1, m2, m3, m4, 2.0, -1.0);\n"
+                "  color = vec4(jaxlmShade(a, vec3(0, 0, 1)) + jaxlmShade(b, vec3(0, 0, 1))"
+                " + jaxlmShade(c, vec3(0, 0, 1)), 1.0);\n}\n")
         path, args = tmp_path / "t.frag", []             # validated as OpenGL GLSL
     else:
         main = (source + "\nTexture2D<uint2> Ind; Texture2D<float3> M0, M1, M2, M3, M4; SamplerState S;\n"
                 "float4 main(float2 uv : TEXCOORD0) : SV_Target {\n"
                 "  JaxlmLightmap a = jaxlmSampleIndirect(uv, Ind, M0, M1, M2, M3, M4, 2.0, -1.0);\n"
                 "  JaxlmLightmap b = jaxlmSampleIdentity(uv, float2(1, 1), S, M0, M1, M2, M3, M4, 2.0, -1.0);\n"
-                "  return float4(jaxlmShade(a, float3(0, 0, 1)) + jaxlmShade(b, float3(0, 0, 1)), 1);\n}\n")
+                "  JaxlmLightmap c = jaxlmSampleBlocks(uv, int2(84, 56), Ind, M0, M1, M2, M3, M4, 2.0, -1.0);\n"
+                "  return float4(jaxlmShade(a, float3(0, 0, 1)) + jaxlmShade(b, float3(0, 0, 1))"
+                " + jaxlmShade(c, float3(0, 0, 1)), 1);\n}\n")
         path, args = tmp_path / "t.hlsl", ["-D", "-S", "frag", "-e", "main", "-V", "-o", str(tmp_path / "t.spv")]
     path.write_text(main)
     result = subprocess.run([validator, *args, str(path)], capture_output=True, text=True)
     assert result.returncode == 0, result.stdout + result.stderr
+
+
+def _shader_blocks(image: np.ndarray, block_indirection: np.ndarray, size, u: float, v: float) -> np.ndarray:
+    """lightmap.glsl's jaxlmSampleBlocks for one UV, a line per statement, scalar float32:
+    image (H', W', C) the packed maps, block_indirection (ceil(H/4), ceil(W/4), 2) uint16,
+    size (W, H) the original atlas."""
+    w, h = size
+    px, py = np.float32(u) * np.float32(w) - np.float32(0.5), np.float32(v) * np.float32(h) - np.float32(0.5)
+    bx, by = np.floor(px), np.floor(py)
+    fx, fy = px - bx, py - by
+    total = np.zeros(image.shape[2], np.float32)
+    for dy, dx, weight in ((0, 0, (1 - fx) * (1 - fy)), (0, 1, fx * (1 - fy)), (1, 0, (1 - fx) * fy), (1, 1, fx * fy)):
+        x = min(max(int(bx) + dx, 0), w - 1)
+        y = min(max(int(by) + dy, 0), h - 1)
+        entry = block_indirection[y >> 2, x >> 2].astype(int)
+        total += np.float32(weight) * image[entry[1] * 4 + (y & 3), entry[0] * 4 + (x & 3)]
+    return total
+
+
+def test_blocks_reference_sampler_agrees_with_the_shader_tap_by_tap():
+    """A synthetic 10x7 original atlas (3x2 blocks, the last ones partial) over a 12x8 packed
+    image of 3x2 blocks, shuffled: sample() through packed_pixels equals the transcription."""
+    from jaxlm.contracts.optimized import BLOCKS, packed_pixels
+
+    rng = np.random.default_rng(4)
+    image = rng.random((8, 12, 3)).astype(np.float32)
+    block_ind = np.stack([rng.integers(0, 3, (2, 3)), rng.integers(0, 2, (2, 3))], axis=-1).astype(np.uint16)
+    uv = np.concatenate([rng.random((300, 2)), [[0, 0], [1, 1], [0.5 / 10, 0.5 / 7], [1, 0]]]).astype(np.float32)
+
+    def lookup(x, y):
+        px, py = packed_pixels(block_ind, BLOCKS, x, y)
+        return image[py, px][..., None, :]
+    got = R.sampling.sample(lookup, uv, (10, 7), (10, 7), "bilinear")[:, 0]
+    want = np.array([_shader_blocks(image, block_ind, (10, 7), u, v) for u, v in uv])
+    np.testing.assert_allclose(got, want, rtol=1e-6, atol=1e-7)
+
+
+@pytest.fixture(scope="module")
+def blocks_output(baked):
+    from jaxlm.pipeline import optimize
+
+    return optimize(baked, layout="blocks", progress=False, fallback=False)
+
+
+def test_the_blocks_output_samples_as_its_shader_and_reads_each_texel_at_its_centre(baked, blocks_output):
+    """The real blocks output of the box: the reference equals jaxlmSampleBlocks transcribed
+    at random UVs, and at texel centres gives the decoded map at remap_xy."""
+    out = blocks_output
+    w, h = (int(s) for s in baked.atlas_size)
+    assert out.indirection.shape == (-(-h // 4), -(-w // 4), 2)
+    uv = np.random.default_rng(5).random((300, 2)).astype(np.float32)
+    got = R.sample_optimized(out, baked, uv, "hq", ("b1",))[:, 0]
+    image = out.decode("hq_b1")
+    want = np.array([_shader_blocks(image, out.indirection, (w, h), u, v) for u, v in uv])
+    np.testing.assert_allclose(got, want, rtol=1e-6, atol=1e-7)
+    centres = ((baked.texel_xy + 0.5) / baked.atlas_size).astype(np.float32)
+    values = R.sample_optimized(out, baked, centres, "lq", ("dom",))[:, 0]
+    np.testing.assert_allclose(values, image_at(out.decode("lq_dom"), out.remap_xy), rtol=1e-4, atol=1e-5)
+
+
+def image_at(image: np.ndarray, xy: np.ndarray) -> np.ndarray:
+    """image (H, W, C) at pixels xy int (P, 2): (P, C)."""
+    return image[xy[:, 1], xy[:, 0]]

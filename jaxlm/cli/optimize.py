@@ -13,8 +13,10 @@ def register(subparsers) -> None:
         description="Merge similar texels (jaxlm merge's rule), assign the merged texels to 4x4 "
                     "blocks minimizing the BC error, encode the ten textures and write "
                     "OUT/{hq,lq}_{dir,dom,b0,b1,b2}.dds, OUT/indirection.dds (the runtime's "
-                    "lookup, R16G16_UINT; not for --layout identity), OUT/optimized.npz and "
-                    "OUT/report.json (all or nothing).")
+                    "lookup, R16G16_UINT; per 4x4 block for --layout blocks, none for --layout "
+                    "identity), OUT/optimized.npz and OUT/report.json (all or nothing). By default "
+                    "a layout that loses to identity on both bytes (one config resident) and error "
+                    "is replaced by the blocks layout if that does not lose, else by identity.")
     p.add_argument("baked", help="baked.npz from `jaxlm bake`")
     p.add_argument("-o", "--out", required=True,
                    help="output folder, replaced atomically; it may be new, empty or an earlier "
@@ -26,7 +28,10 @@ def register(subparsers) -> None:
     p.add_argument("--method", choices=METHODS, default="fast", help=f"merge method: {METHOD_HELP}")
     p.add_argument("--layout", choices=LAYOUTS, default="optimized",
                    help="optimized: blocks chosen to minimize BC error; sorted: merged texels in "
-                        "group order; identity: no merge, texels at their baked pixels (baseline)")
+                        "group order; identity: no merge, texels at their baked pixels (baseline); "
+                        "blocks: whole 4x4 blocks of the baked atlas shared when every texel pair "
+                        "meets the rule (merged with the exact method whatever --method says), "
+                        "an indirection entry per block")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bars or stage lines")
     p.set_defaults(func=run)
 

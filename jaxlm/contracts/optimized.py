@@ -2,9 +2,15 @@
 
 OUT/ holds {hq,lq}_{dir,dom,b0,b1,b2}.dds (DX10 header), optimized.npz (group, merged,
 remap_xy, atlas_size, eps, abs_tol), report.json and, for every layout but identity,
-indirection.dds: the original atlas (W×H) as R16G16_UINT, each pixel the packed-atlas pixel
-(x, y) of its texel, padding pixels pointing where their nearest covered pixel points (the
-runtime's first fetch, docs/runtime.md). `save` writes all of it or nothing.
+indirection.dds (the runtime's first fetch, docs/runtime.md):
+- per texel (layouts "optimized", "sorted"): the original atlas (W×H) as R16G16_UINT, each
+  pixel the packed-atlas pixel (x, y) of its texel, padding pixels pointing where their
+  nearest covered pixel points;
+- per block (layout "blocks"): one R16G16_UINT entry per 4×4 block of the original atlas,
+  (ceil(W/4), ceil(H/4)) entries, each the packed block (bx, by); original pixel (x, y) lives
+  at packed pixel (4 bx + x mod 4, 4 by + y mod 4). Blocks without a texel point at the
+  packed copy of their own (dilated) content.
+`save` writes all of it or nothing.
 """
 
 from __future__ import annotations
@@ -28,6 +34,28 @@ from jaxlm.contracts.merged import Merged
 KIND = "optimize"   # the OUTPUT_MARK kind of an OUT/ folder
 INDIRECTION = "indirection.dds"
 IDENTITY = "identity"   # the one layout that keeps every texel at its baked pixel (no indirection)
+BLOCKS = "blocks"       # whole 4x4 blocks shared: the indirection has one entry per block
+BLOCK_SIDE = 4          # a BC block's side, the blocks layout's indirection granule
+
+
+def indirection_shape(layout, atlas_size) -> tuple[int, int]:
+    """(rows, columns) of the indirection of `layout` for an original atlas (W, H): (H, W) per
+    texel, (ceil(H/4), ceil(W/4)) for the blocks layout."""
+    w, h = (int(s) for s in atlas_size)
+    if layout == BLOCKS:
+        return -(-h // BLOCK_SIDE), -(-w // BLOCK_SIDE)
+    return h, w
+
+
+def packed_pixels(indirection: np.ndarray, layout, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The packed-atlas pixel (px, py), int64 arrays shaped like x, of original pixels (x, y)
+    (int arrays) through an indirection uint16 (rows, columns, 2) of `layout` (module doc)."""
+    x, y = np.asarray(x, np.int64), np.asarray(y, np.int64)
+    if layout == BLOCKS:
+        entry = indirection[y // BLOCK_SIDE, x // BLOCK_SIDE].astype(np.int64)
+        return entry[..., 0] * BLOCK_SIDE + x % BLOCK_SIDE, entry[..., 1] * BLOCK_SIDE + y % BLOCK_SIDE
+    entry = indirection[y, x].astype(np.int64)
+    return entry[..., 0], entry[..., 1]
 
 
 def build_indirection(remap_xy: np.ndarray, texel_xy: np.ndarray, atlas_size) -> np.ndarray:
@@ -48,7 +76,8 @@ class Optimized:
     that holds each input texel's value; atlas_size int32 (2,): (W', H'), multiples of 4;
     textures: TEXTURES name -> EncodedTexture of the packed atlas; report: the figures of
     report.json (sizes, errors, times; "layout" names the layout); indirection: uint16
-    (H, W, 2) over the original atlas (build_indirection), None for the identity layout only.
+    (H, W, 2) over the original atlas (build_indirection), or per 4x4 block for the blocks
+    layout (indirection_shape), None for the identity layout only.
     """
 
     merged: Merged
@@ -134,7 +163,8 @@ class Optimized:
     def validate(self) -> None:
         """Raise JaxlmError unless the groups are valid, remap_xy int (N, 2) lies inside an
         atlas_size of positive multiples of 4, every texture has that size, and the indirection
-        (present unless the layout is identity) is uint16 (H, W, 2) pointing inside the atlas."""
+        (present unless the layout is identity) is uint16 (rows, columns, 2) pointing inside
+        the atlas (per block: whole blocks inside it)."""
         self.merged.validate()
         where, xy, size = self.source, self.remap_xy, self.atlas_size
         n = len(self.merged.group)
@@ -163,13 +193,15 @@ class Optimized:
             return
         if ind.dtype != np.uint16 or ind.ndim != 3 or ind.shape[2] != 2:
             raise JaxlmError(f"{where}: {INDIRECTION} must be uint16 (H, W, 2), got {ind.dtype} {ind.shape}")
-        if ind.size and (ind[..., 0].max() >= size[0] or ind[..., 1].max() >= size[1]):
+        limit = size // BLOCK_SIDE if self.layout == BLOCKS else size
+        if ind.size and (ind[..., 0].max() >= limit[0] or ind[..., 1].max() >= limit[1]):
             raise JaxlmError(f"{where}: {INDIRECTION} points outside the {size[0]}x{size[1]} packed atlas")
 
     def check_baked(self, baked) -> None:
         """Raise JaxlmError unless this output belongs to `baked` (a jaxlm.contracts.baked.Baked):
-        one group per baked texel, and an indirection of the baked atlas size that sends every
-        texel's pixel to its remap_xy (identity: the texels stay at their baked pixels)."""
+        one group per baked texel, and an indirection of the baked atlas's size (per texel or per
+        block, indirection_shape) that sends every texel's pixel to its remap_xy (identity: the
+        texels stay at their baked pixels)."""
         self.merged.validate(n_texels=len(baked))
         w, h = (int(s) for s in baked.atlas_size)
         xy = np.asarray(baked.texel_xy, np.int64)
@@ -177,10 +209,13 @@ class Optimized:
             if not np.array_equal(self.remap_xy, xy):
                 raise JaxlmError(f"{self.source}: an identity layout whose remap_xy is not {baked.source}'s texel_xy")
             return
-        if self.indirection.shape[:2] != (h, w):
-            raise JaxlmError(f"{self.source}: {INDIRECTION} is {self.indirection.shape[1]}x{self.indirection.shape[0]}, "
-                             f"the baked atlas of {baked.source} is {w}x{h}")
-        if not np.array_equal(self.indirection[xy[:, 1], xy[:, 0]], self.remap_xy):
+        rows, columns = indirection_shape(self.layout, baked.atlas_size)
+        if self.indirection.shape[:2] != (rows, columns):
+            per = " blocks" if self.layout == BLOCKS else ""
+            raise JaxlmError(f"{self.source}: {INDIRECTION} is {self.indirection.shape[1]}x{self.indirection.shape[0]}"
+                             f"{per}, the baked atlas of {baked.source} is {w}x{h} ({columns}x{rows}{per})")
+        px, py = packed_pixels(self.indirection, self.layout, xy[:, 0], xy[:, 1])
+        if not (np.array_equal(px, self.remap_xy[:, 0]) and np.array_equal(py, self.remap_xy[:, 1])):
             raise JaxlmError(f"{self.source}: {INDIRECTION} disagrees with remap_xy at the baked texels")
 
 

@@ -5,7 +5,9 @@ taps around uv·(W, H) − 0.5 with weights from its fraction, clamped to the at
 tap finds its value through a lookup:
 - the baked data: the texel at the pixel, or at the nearest covered pixel (fill_index);
 - an output with an indirection: indirection[y, x] is the packed-atlas pixel, read with
-  texelFetch from the decoded maps, blended by hand;
+  texelFetch from the decoded maps, blended by hand; the blocks layout's indirection has
+  one entry per 4x4 block, the packed pixel 4·indirection[y/4, x/4] + (x mod 4, y mod 4)
+  (jaxlmSampleBlocks; jaxlm.contracts.optimized.packed_pixels);
 - the identity output (no indirection): the decoded maps themselves, as hardware bilinear
   with clamp-to-edge filters them (taps clamped to the W′×H′ texture instead).
 Nearest filtering takes the one tap floor(uv·(W, H)). Arithmetic in float32, as a GPU does.
@@ -21,7 +23,7 @@ from jaxlm.contracts.arrays import fill_index
 from jaxlm.contracts.baked import Baked
 from jaxlm.contracts.channels import map_columns
 from jaxlm.contracts.errors import JaxlmError
-from jaxlm.contracts.optimized import Optimized
+from jaxlm.contracts.optimized import Optimized, packed_pixels
 from jaxlm.rendering.compare import lighting_map
 from jaxlm.rendering.taps import blend, filter_taps
 
@@ -37,12 +39,17 @@ def baked_lookup(baked: Baked, config: str, maps: tuple[str, ...]) -> Lookup:
 
 def optimized_lookup(optimized: Optimized, config: str, maps: tuple[str, ...]) -> Lookup:
     """Lookup of the decoded maps (BC6H lighting maps) of an output: through its indirection
-    (texelFetch of the packed pixel), or at the pixel itself for the identity layout."""
+    (texelFetch of the packed pixel, per texel or per block), or at the pixel itself for the
+    identity layout."""
     decoded = [lighting_map(optimized, f"{config}_{m}") for m in maps]
-    ind = optimized.indirection
+    ind, layout = optimized.indirection, optimized.layout
     if ind is None:
         return lambda x, y: np.stack([d[y, x] for d in decoded], axis=-2)
-    return lambda x, y: np.stack([d[ind[y, x, 1], ind[y, x, 0]] for d in decoded], axis=-2)
+
+    def through_indirection(x, y):
+        px, py = packed_pixels(ind, layout, x, y)
+        return np.stack([d[py, px] for d in decoded], axis=-2)
+    return through_indirection
 
 
 def sample(lookup: Lookup, uv: np.ndarray, size, clamp, filter: str = "bilinear") -> np.ndarray:

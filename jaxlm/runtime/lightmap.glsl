@@ -7,6 +7,11 @@
 // up through the indirection, the five maps of the chosen config are read with texelFetch
 // (no hardware filtering, no mips) and blended with the bilinear weights.
 //
+// Blocks layout ("blocks"): whole 4x4 blocks of the original atlas are shared. The
+// indirection has one R16G16_UINT entry per block (ceil(W/4) x ceil(H/4)): the packed block
+// (bx, by); original pixel (x, y) lives at packed pixel 4 * entry + (x & 3, y & 3). Same
+// hand filtering as above; the original atlas size W x H is passed in (jaxlmSampleBlocks).
+//
 // Identity layout: no indirection; sample the maps with ordinary hardware bilinear filtering
 // (GL_LINEAR, CLAMP_TO_EDGE) at uv * jaxlmIdentityUvScale (the maps are the baked atlas
 // rounded up to multiples of 4: scale = (W / W', H / H')).
@@ -63,6 +68,29 @@ JaxlmLightmap jaxlmSampleIndirect(vec2 uv, usampler2D indirection,
         r.b2 += w * texelFetch(b2Map, packed, 0).rgb;
     }
     r.dir = r.dir * dirScale + dirOffset;   // the weights sum to 1: decoding after blending is exact
+    return r;
+}
+
+// The blocks layout: the five maps at lightmap UV `uv`, filtered through the per-block
+// indirection of an atlasSize (W x H) original atlas.
+JaxlmLightmap jaxlmSampleBlocks(vec2 uv, ivec2 atlasSize, usampler2D blockIndirection,
+                                sampler2D dirMap, sampler2D domMap,
+                                sampler2D b0Map, sampler2D b1Map, sampler2D b2Map,
+                                float dirScale, float dirOffset)
+{
+    JaxlmLightmap r = JaxlmLightmap(vec3(0.0), vec3(0.0), vec3(0.0), vec3(0.0), vec3(0.0));
+    for (int k = 0; k < 4; ++k) {
+        ivec2 texel;
+        float w;
+        jaxlmTap(uv, atlasSize, k, texel, w);
+        ivec2 packed = ivec2(texelFetch(blockIndirection, texel >> 2, 0).xy) * 4 + (texel & 3);
+        r.dir += w * texelFetch(dirMap, packed, 0).rgb;
+        r.dom += w * texelFetch(domMap, packed, 0).rgb;
+        r.b0 += w * texelFetch(b0Map, packed, 0).rgb;
+        r.b1 += w * texelFetch(b1Map, packed, 0).rgb;
+        r.b2 += w * texelFetch(b2Map, packed, 0).rgb;
+    }
+    r.dir = r.dir * dirScale + dirOffset;
     return r;
 }
 

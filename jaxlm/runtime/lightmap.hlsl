@@ -8,6 +8,11 @@
 // the indirection, the five maps of the chosen config read with Load (no filtering, no mips)
 // and blended with the bilinear weights.
 //
+// Blocks layout ("blocks"): whole 4x4 blocks of the original atlas are shared. The
+// indirection has one R16G16_UINT entry per block (ceil(W/4) x ceil(H/4)): the packed block
+// (bx, by); original pixel (x, y) lives at packed pixel 4 * entry + (x & 3, y & 3). Same
+// hand filtering as above; the original atlas size W x H is passed in (jaxlmSampleBlocks).
+//
 // Identity layout: no indirection; Sample the maps with a linear, clamp-addressed sampler at
 // uv * identityUvScale (the maps are the baked atlas rounded up to multiples of 4:
 // scale = (W / W', H / H')).
@@ -64,6 +69,29 @@ JaxlmLightmap jaxlmSampleIndirect(float2 uv, Texture2D<uint2> indirection,
         r.b2 += w * b2Map.Load(packed);
     }
     r.dir = r.dir * dirScale + dirOffset;   // the weights sum to 1: decoding after blending is exact
+    return r;
+}
+
+// The blocks layout: the five maps at lightmap UV `uv`, filtered through the per-block
+// indirection of an atlasSize (W x H) original atlas.
+JaxlmLightmap jaxlmSampleBlocks(float2 uv, int2 atlasSize, Texture2D<uint2> blockIndirection,
+                                Texture2D<float3> dirMap, Texture2D<float3> domMap,
+                                Texture2D<float3> b0Map, Texture2D<float3> b1Map,
+                                Texture2D<float3> b2Map, float dirScale, float dirOffset)
+{
+    JaxlmLightmap r = (JaxlmLightmap)0;
+    [unroll] for (int k = 0; k < 4; ++k) {
+        int2 texel;
+        float w;
+        jaxlmTap(uv, atlasSize, k, texel, w);
+        int3 packed = int3(int2(blockIndirection.Load(int3(texel >> 2, 0))) * 4 + (texel & 3), 0);
+        r.dir += w * dirMap.Load(packed);
+        r.dom += w * domMap.Load(packed);
+        r.b0 += w * b0Map.Load(packed);
+        r.b1 += w * b1Map.Load(packed);
+        r.b2 += w * b2Map.Load(packed);
+    }
+    r.dir = r.dir * dirScale + dirOffset;
     return r;
 }
 

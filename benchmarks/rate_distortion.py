@@ -1,56 +1,158 @@
 """Rate–distortion of the shipped lightmap: resident bytes against the error a player sees.
 
-Points, each a `jaxlm.optimize` output of the scene:
+One table and one plot per data set. Points, each a `jaxlm.optimize` output (fallback off:
+the layout itself, even where `jaxlm optimize` would ship another):
 - identity at full resolution;
 - identity baked at lower resolutions (SIDES of the side): the plain way to save memory;
-- optimized at eps 0.5 %, 1 %, 2 %, 4 % (fallback off: the layout itself, even where
-  `jaxlm optimize` would ship identity instead).
+- optimized at eps 0.5 %, 1 %, 2 %, 4 %;
+- blocks (whole 4x4 blocks shared, one indirection entry per block) at the same eps.
 Bytes: report.json's totals, payload plus indirection, with hq and lq resident (ten maps) and
 with one config resident (five maps). Errors:
-- texel RMSLE: report.json's mean over the eight lighting maps, against the point's own bake
-  (for a reduced-resolution bake that is its own texels, not the full-resolution ones);
 - render: the hq lighting as the runtime shader samples it (bilinear, jaxlm.rendering.sampling)
-  from CAMERAS, against the full-resolution float bake sampled the same way, over the pixels
-  both views hit: mean |Δ log2 luminance| and the share of pixels more than 2 % off.
-For each residency case, each optimized point is set against the reduced-resolution identity
-curve at the same bytes (interpolated in log bytes): the ratio of render errors (< 1 wins).
+  from the data set's fixed cameras, against a HIGH-SAMPLE float bake of the scene at full
+  resolution sampled the same way, over the pixels both views hit: mean |Δ log2 luminance|
+  and the share of pixels more than 2 % off;
+- texel RMSLE: report.json's mean over the eight lighting maps, against the point's own bake
+  (for a reduced-resolution bake its own texels).
+Verdicts, per residency case: at each byte budget (the bytes of each identity point) the best
+jaxlm layout that fits against the identity bake of that budget, and each jaxlm point against
+the identity curve interpolated (in log bytes) at its own bytes; ratios of render error, < 1
+wins. The goal (issue 12): best layout <= 0.7x the reduced-resolution baseline's render error
+at the same bytes on the GI monastery, one config resident.
 
-  flock /tmp/jaxlm-heavy.lock python -m benchmarks.rate_distortion --cornell 256
-  flock /tmp/jaxlm-heavy.lock python -m benchmarks.rate_distortion --monastery 512
-  flock /tmp/jaxlm-heavy.lock python -m benchmarks.rate_distortion --baked some_baked.npz
+Data sets (--sets, default all):
+- cornell: the built-in Cornell box (rect lamp, one bounce, 64 spp, denoised) at --cornell²
+  (default 256), reference at REFERENCE_SAMPLES spp;
+- monastery_direct: benchmarks/scenes/monastery.json (sun and point lights, direct only) at
+  --monastery² (default 512; the benchmark data's bake when present). Its lights are all delta
+  lights, traced with one exact shadow ray each: the bake has no sampled effect, so it is its
+  own reference. Reduced bakes the level's charts do not fit in are said and skipped;
+- monastery_gi: a crop of the level (benchmarks.bake_noise.monastery_crop: 10 m square, sun +
+  sky, one bounce, 64 spp, denoised) at --gi² (default 256), reference at REFERENCE_SAMPLES spp.
+Bakes are cached in bench_data()/rate_distortion/ (--fresh rebakes); the rows and plots go to
+--out (default that folder): <set>.json, <set>.png.
 
---monastery SIZE reads the benchmark data's monastery_SIZE.npz (`python -m benchmarks.data
---sizes SIZE` makes it) and bakes the reduced resolutions now; --baked has no reduced bakes.
-Caveat: the reference is the full-resolution bake itself, so its sampling noise counts as
-error for every other bake (the reduced ones) but not for outputs made from it.
+  flock /tmp/jaxlm-heavy.lock python -m benchmarks.rate_distortion [--sets cornell monastery_gi]
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
 from jaxlm.contracts.baked import Baked
 from jaxlm.contracts.errors import JaxlmError
 from jaxlm.pipeline import optimize
-from jaxlm.rendering import (BASIS_MAPS, Camera, default_camera, hit_lighting, sample_baked,
-                             sample_optimized, trace_view)
+from jaxlm.rendering import BASIS_MAPS, Camera, hit_lighting, sample_baked, sample_optimized, trace_view
+from jaxlm.rendering.camera import auto_camera
 from jaxlm.rendering.shading import luminance
 
 SIDES = (0.5, 0.6, 0.7, 0.8, 0.9)
 EPS = (0.005, 0.01, 0.02, 0.04)
 SIZE = (256, 256)
+REFERENCE_SAMPLES = 1024
+GOAL = 0.7            # best layout / reduced-resolution identity, render error, same bytes
+OFF = np.log2(1.02)   # "more than 2 % off" in log2 luminance
+RESIDENCY = (("total_both", "hq and lq resident"), ("total_one", "one config resident"))
 CORNELL_CAMERAS = (Camera(eye=(0.0, 0.0, 3.9), target=(0.0, 0.0, 0.0), fov_deg=39.3077),
                    Camera(eye=(0.7, 0.5, 2.2), target=(-0.2, -0.3, -0.6), fov_deg=50.0),
                    Camera(eye=(-0.6, -0.5, 1.6), target=(0.3, 0.4, -1.0), fov_deg=55.0))
-OFF = np.log2(1.02)   # "more than 2 % off" in log2 luminance
+COURTYARD = Camera(eye=(28.0, 22.0, 34.0), target=(0.0, 4.0, 0.0), fov_deg=55.0)   # jaxlm.studies.bakes
 
 
+# ----------------------------------------------------------------------------- data sets
+@dataclass(frozen=True)
+class DataSet:
+    """A scene to measure: scene(resolution, samples) -> jaxlm Scene; samples the bake's,
+    reference_samples the reference bake's (None: the bake has no sampled effect and is its
+    own reference); cameras(full bake) the fixed views."""
+
+    name: str
+    scene: Callable
+    resolution: int
+    samples: int
+    reference_samples: int | None
+    cameras: Callable[[Baked], tuple[Camera, ...]]
+
+
+def turned_cameras(camera: Camera, n: int = 3) -> tuple[Camera, ...]:
+    """`camera` and n − 1 copies turned about the vertical (y) axis through its target by
+    equal steps: fixed views of one place from several sides."""
+    target, offset = np.asarray(camera.target), np.asarray(camera.eye) - np.asarray(camera.target)
+    views = []
+    for k in range(n):
+        a = 2 * np.pi * k / n
+        turned = np.array([offset[0] * np.cos(a) + offset[2] * np.sin(a), offset[1],
+                           -offset[0] * np.sin(a) + offset[2] * np.cos(a)])
+        views.append(Camera(eye=tuple(target + turned), target=tuple(target), fov_deg=camera.fov_deg))
+    return tuple(views)
+
+
+def cornell_scene(resolution: int, samples: int):
+    from jaxlm.baker.scene import builtin_scene, with_settings
+
+    return with_settings(builtin_scene("cornell"), resolution=resolution, samples=samples)
+
+
+def monastery_direct_scene(resolution: int, samples: int):
+    from jaxlm.baker.scene import load_scene, with_settings
+    from jaxlm.reference.scenes import MONASTERY_SCENE
+
+    return with_settings(load_scene(MONASTERY_SCENE), resolution=resolution, samples=samples)
+
+
+def monastery_gi_scene(folder: Path) -> Callable:
+    """scene(resolution, samples) of the GI crop, its OBJ written once into `folder`."""
+    from benchmarks.bake_noise import monastery_crop
+    from jaxlm.baker.scene import scene_from_dict
+
+    crop = {}
+
+    def scene(resolution: int, samples: int):
+        if not crop:
+            crop["dict"], crop["folder"] = monastery_crop(1.0, 10.0, 450.0, folder)
+        d = dict(crop["dict"], bake={"resolution": resolution, "bounces": 1, "samples": samples, "seed": 0,
+                                     "denoise": True})
+        return scene_from_dict(d, base_dir=crop["folder"])
+    return scene
+
+
+def data_sets(args, cache: Path) -> dict[str, DataSet]:
+    return {
+        "cornell": DataSet("cornell", cornell_scene, args.cornell, 64, REFERENCE_SAMPLES, lambda b: CORNELL_CAMERAS),
+        "monastery_direct": DataSet("monastery_direct", monastery_direct_scene, args.monastery, 64, None,
+                                    lambda b: turned_cameras(COURTYARD)),
+        "monastery_gi": DataSet("monastery_gi", monastery_gi_scene(cache), args.gi, 64, REFERENCE_SAMPLES,
+                                lambda b: turned_cameras(auto_camera(b.mesh_vertices, fov_deg=40.0))),
+    }
+
+
+def cached_bake(data: DataSet, resolution: int, samples: int, cache: Path, fresh: bool) -> Baked:
+    """The data set baked at resolution² and `samples`, from cache/<name>_<res>_<spp>.npz (the
+    benchmark data's monastery bake for monastery_direct at its size) or baked now and cached."""
+    from jaxlm.baker.bake import bake_scene
+    from jaxlm.studies.data import monastery_bake
+
+    path = cache / f"{data.name}_{resolution}_{samples}.npz"
+    if data.name == "monastery_direct" and monastery_bake(resolution).is_file() and not path.is_file():
+        path = monastery_bake(resolution)
+    if path.is_file() and not fresh:
+        return Baked.load(path)
+    start = time.perf_counter()
+    baked = bake_scene(data.scene(resolution, samples), progress=False, log=None).baked()
+    print(f"{data.name}: baked {resolution}² at {samples} spp in {time.perf_counter() - start:.0f} s", flush=True)
+    path = cache / f"{data.name}_{resolution}_{samples}.npz"
+    baked.save(path)
+    return baked
+
+
+# ----------------------------------------------------------------------------- measuring
 def view_lighting(baked: Baked, camera: Camera, optimized=None) -> tuple[np.ndarray, np.ndarray]:
     """(hit bool (H, W), hq lighting float32 (H, W, 3), 0 off the hits) of `baked`, or of its
     output `optimized`, sampled bilinearly as the runtime does."""
@@ -78,24 +180,109 @@ def render_error(reference: list, candidate: list) -> tuple[float, float]:
 
 
 def point(name: str, baked: Baked, reference: list, cameras, **options) -> dict:
-    """One row: optimize `baked` with `options`, its bytes and errors."""
+    """One row: optimize `baked` with `options` (fallback off), its bytes and errors."""
     start = time.perf_counter()
-    out = optimize(baked, progress=False, **options)
+    out = optimize(baked, progress=False, fallback=False, **options)
     b = out.report["bytes"]
     mean_log, share = render_error(reference, [view_lighting(baked, c, out) for c in cameras])
-    return {"point": name, "texels": len(baked), "total_both": b["total_both"], "total_one": b["total_one"],
-            "indirection": b["indirection"], "texel_rmsle": out.report["mean_rmsle_lighting"],
-            "render_dlog2": mean_log, "render_off2": share, "seconds": time.perf_counter() - start}
+    row = {"point": name, "layout": out.report["layout"], "texels": len(baked), "total_both": b["total_both"],
+           "total_one": b["total_one"], "indirection": b["indirection"],
+           "texel_rmsle": out.report["mean_rmsle_lighting"], "render_dlog2": mean_log, "render_off2": share,
+           "seconds": time.perf_counter() - start}
+    print(f"  {name}: {row['total_one']:,} bytes one config, render {mean_log:.5f} ({row['seconds']:.0f} s)",
+          flush=True)
+    return row
+
+
+def run(data: DataSet, cache: Path, fresh: bool) -> list:
+    """All points of one data set."""
+    full = cached_bake(data, data.resolution, data.samples, cache, fresh)
+    reference_bake = (full if data.reference_samples is None
+                      else cached_bake(data, data.resolution, data.reference_samples, cache, fresh))
+    cameras = data.cameras(full)
+    reference = [view_lighting(reference_bake, c) for c in cameras]
+    rows = [point("identity full", full, reference, cameras, layout="identity")]
+    for side in SIDES:
+        try:
+            reduced = cached_bake(data, max(8, round(data.resolution * side)), data.samples, cache, fresh)
+        except JaxlmError as e:   # e.g. more charts than a small atlas holds
+            print(f"{data.name}: identity x{side}: no bake ({e})")
+            continue
+        rows.append(point(f"identity x{side}", reduced, reference, cameras, layout="identity"))
+    for layout in ("optimized", "blocks"):
+        for eps in EPS:
+            rows.append(point(f"{layout} eps {100 * eps:g}%", full, reference, cameras, layout=layout, eps=eps))
+    return rows
+
+
+# ----------------------------------------------------------------------------- verdicts
+def is_identity(row: dict) -> bool:
+    return row["layout"] == "identity"
 
 
 def baseline_at(rows: list, key: str, nbytes: float) -> float | None:
     """Render error of the identity curve (reduced and full) at `nbytes` of residency `key`,
     linear in log bytes; None outside its range."""
-    curve = sorted((r[key], r["render_dlog2"]) for r in rows if r["point"].startswith("identity"))
+    curve = sorted((r[key], r["render_dlog2"]) for r in rows if is_identity(r))
     xs, ys = np.log([c[0] for c in curve]), [c[1] for c in curve]
     if not xs[0] <= np.log(nbytes) <= xs[-1]:
         return None
     return float(np.interp(np.log(nbytes), xs, ys))
+
+
+def budget_verdicts(rows: list, key: str) -> list[dict]:
+    """Per identity point (its bytes the budget): the best jaxlm point within the budget and
+    its render error against that identity bake's: {budget, identity, best, ratio}."""
+    verdicts = []
+    for base in sorted((r for r in rows if is_identity(r)), key=lambda r: r[key]):
+        fits = [r for r in rows if not is_identity(r) and r[key] <= base[key]]
+        best = min(fits, key=lambda r: r["render_dlog2"], default=None)
+        verdicts.append({"budget": base[key], "identity": base, "best": best,
+                         "ratio": None if best is None else best["render_dlog2"] / base["render_dlog2"]})
+    return verdicts
+
+
+def verdict_lines(name: str, rows: list) -> list[str]:
+    """The plain verdicts of a data set (module doc)."""
+    lines = []
+    for key, label in RESIDENCY:
+        lines.append(f"{name}, {label}:")
+        for v in budget_verdicts(rows, key):
+            base = v["identity"]
+            if v["best"] is None:
+                lines.append(f"  budget {v['budget']:,} bytes ({base['point']}, render {base['render_dlog2']:.5f}): "
+                             f"no jaxlm layout fits; {base['point']} wins")
+                continue
+            best, ratio = v["best"], v["ratio"]
+            winner = f"{best['point']} wins by {1 / ratio:.2f}x" if ratio < 1 else f"{base['point']} wins by {ratio:.2f}x"
+            lines.append(f"  budget {v['budget']:,} bytes: best jaxlm {best['point']} ({best[key]:,} bytes, render "
+                         f"{best['render_dlog2']:.5f}) vs {base['point']} ({base['render_dlog2']:.5f}): "
+                         f"{ratio:.2f}x, {winner}")
+        for r in rows:
+            if is_identity(r):
+                continue
+            base = baseline_at(rows, key, r[key])
+            if base is None:
+                side = "above full-resolution identity" if r[key] > rows[0][key] else "below the smallest identity bake"
+                lines.append(f"  {r['point']} at {r[key]:,} bytes lies {side}: no baseline at these bytes")
+            else:
+                lines.append(f"  {r['point']} at {r[key]:,} bytes: {r['render_dlog2'] / base:.2f}x the identity curve "
+                             f"there ({'wins' if r['render_dlog2'] < base else 'LOSES'})")
+    return lines
+
+
+def goal_line(rows: list) -> str:
+    """The issue's goal on one data set, one config resident: the best ratio over the budgets
+    below full resolution (reduced-resolution identity bakes)."""
+    ratios = [(v["ratio"], v) for v in budget_verdicts(rows, "total_one")
+              if v["ratio"] is not None and v["identity"]["point"] != "identity full"]
+    if not ratios:
+        return "goal (<= 0.7x the reduced-resolution identity, one config resident): NOT MET, no jaxlm layout fits any reduced budget"
+    ratio, v = min(ratios, key=lambda t: t[0])
+    met = [w["identity"]["point"] for r, w in ratios if r <= GOAL]
+    return (f"goal (<= {GOAL}x the reduced-resolution identity, one config resident): "
+            f"{'MET' if met else 'NOT MET'}; best {ratio:.2f}x ({v['best']['point']} vs {v['identity']['point']}); "
+            f"met at {len(met)} of {len(ratios)} reduced budgets{': ' + ', '.join(met) if met else ''}")
 
 
 def table(rows: list) -> str:
@@ -109,83 +296,65 @@ def table(rows: list) -> str:
     return "\n".join(lines)
 
 
-def verdicts(rows: list) -> list[str]:
-    """Per residency case and optimized point: its render error against the identity curve's."""
-    lines = []
-    for key, label in (("total_both", "hq and lq resident"), ("total_one", "one config resident")):
-        for r in rows:
-            if r["point"].startswith("identity"):
-                continue
-            base = baseline_at(rows, key, r[key])
-            if base is None:
-                side = "above full-resolution identity" if r[key] > rows[0][key] else "below the smallest identity bake"
-                lines.append(f"{label}: {r['point']} at {r[key]:,} bytes lies {side}: no baseline at these bytes "
-                             f"(full identity {rows[0][key]:,} bytes, render error {rows[0]['render_dlog2']:.5f}; "
-                             f"this point {r['render_dlog2']:.5f})")
-            else:
-                verdict = "wins" if r["render_dlog2"] < base else "LOSES"
-                lines.append(f"{label}: {r['point']} at {r[key]:,} bytes: render error {r['render_dlog2']:.5f} vs "
-                             f"reduced-resolution identity {base:.5f} at the same bytes: "
-                             f"{r['render_dlog2'] / base:.2f}x, {verdict}")
-    return lines
+def plot(name: str, rows: list, path: Path | None = None, axes=None):
+    """Render error against resident bytes, one panel per residency case, a line per layout
+    (identity: its reduced-resolution curve). Writes a PNG to `path` when given; returns the
+    figure (or draws into `axes`, two matplotlib Axes)."""
+    import matplotlib
 
+    if axes is None:
+        matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
 
-def run(full: Baked, bake_at, cameras) -> list:
-    """All points for one data set; bake_at(scale) bakes it at a reduced side (None: skip)."""
-    reference = [view_lighting(full, c) for c in cameras]
-    rows = [point("identity full", full, reference, cameras, layout="identity")]
-    if bake_at is not None:
-        for side in SIDES:
-            try:
-                reduced = bake_at(side)
-            except JaxlmError as e:   # e.g. more charts than a small atlas holds
-                print(f"identity x{side}: no bake ({e})")
-                continue
-            rows.append(point(f"identity x{side}", reduced, reference, cameras, layout="identity"))
-    for eps in EPS:
-        rows.append(point(f"optimized eps {100 * eps:g}%", full, reference, cameras, eps=eps, fallback=False))
-    return rows
-
-
-def reduced_monastery(bake_monastery, size: int, side: float) -> Baked:
-    """The monastery baked now at (side·size)² (benchmarks.data.bake_monastery), in memory."""
-    with tempfile.TemporaryDirectory() as tmp:
-        path = Path(tmp) / "baked.npz"
-        bake_monastery(round(size * side), path)
-        return Baked.load(path)
+    fig = None
+    if axes is None:
+        fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    for ax, (key, label) in zip(axes, RESIDENCY):
+        for layout, style in (("identity", "o-"), ("optimized", "s--"), ("blocks", "^-.")):
+            mine = sorted((r for r in rows if r["layout"] == layout), key=lambda r: r[key])
+            if mine:
+                ax.plot([r[key] for r in mine], [r["render_dlog2"] for r in mine], style,
+                        label="identity, baked at 0.5-1.0 of the side" if layout == "identity" else layout)
+        ax.set_xscale("log")
+        ax.set_xlabel(f"resident bytes, {label}")
+        ax.set_ylabel("render error, mean |Δ log2 luminance|")
+        ax.set_title(f"{name}: {label}")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=8)
+    if fig is not None:
+        fig.tight_layout()
+        if path is not None:
+            fig.savefig(path, dpi=110)
+    return fig
 
 
 def main() -> None:
+    from jaxlm.studies.data import bench_data
+
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--cornell", type=int, metavar="RES", help="bake the Cornell box at RES² (and at SIDES of it)")
-    parser.add_argument("--monastery", type=int, metavar="SIZE",
-                        help="the benchmark data's monastery bake at SIZE² (and bakes at SIDES of it)")
-    parser.add_argument("--baked", help="a baked.npz (no reduced-resolution bakes: identity at full res only)")
-    parser.add_argument("--json", help="also write the rows here")
+    parser.add_argument("--sets", nargs="+", choices=("cornell", "monastery_direct", "monastery_gi"),
+                        default=["cornell", "monastery_direct", "monastery_gi"])
+    parser.add_argument("--cornell", type=int, default=256, metavar="RES", help="Cornell box atlas side")
+    parser.add_argument("--monastery", type=int, default=512, metavar="RES", help="direct-only monastery atlas side")
+    parser.add_argument("--gi", type=int, default=256, metavar="RES", help="GI monastery crop atlas side")
+    parser.add_argument("--out", type=Path, help="rows and plots (default bench_data()/rate_distortion)")
+    parser.add_argument("--fresh", action="store_true", help="rebake instead of reading cached bakes")
     args = parser.parse_args()
-    if args.cornell:
-        from jaxlm.studies.bakes import bake_cornell
-
-        full, cameras = bake_cornell(args.cornell), CORNELL_CAMERAS
-        bake_at = lambda side: bake_cornell(max(8, round(args.cornell * side)))
-    elif args.monastery:
-        from benchmarks.data import bake_monastery
-        from jaxlm.studies.data import missing_bake, monastery_bake
-
-        if not monastery_bake(args.monastery).exists():
-            raise SystemExit(missing_bake(args.monastery))
-        full = Baked.load(monastery_bake(args.monastery))
-        cameras, bake_at = (default_camera(full, SIZE),), lambda side: reduced_monastery(bake_monastery, args.monastery, side)
-    else:
-        full = Baked.load(args.baked)
-        cameras, bake_at = (default_camera(full, SIZE),), None
-    rows = run(full, bake_at, cameras)
-    print(table(rows))
-    print()
-    print("\n".join(verdicts(rows)))
-    if args.json:
-        with open(args.json, "w") as f:
-            json.dump(rows, f, indent=1)
+    cache = bench_data() / "rate_distortion"
+    cache.mkdir(parents=True, exist_ok=True)
+    out = args.out or cache
+    out.mkdir(parents=True, exist_ok=True)
+    sets = data_sets(args, cache)
+    for name in args.sets:
+        print(f"\n## {name}", flush=True)
+        rows = run(sets[name], cache, args.fresh)
+        print(table(rows))
+        print()
+        print("\n".join(verdict_lines(name, rows)))
+        print(goal_line(rows))
+        (out / f"{name}.json").write_text(json.dumps(rows, indent=1))
+        plot(name, rows, out / f"{name}.png")
+        print(f"wrote {out / f'{name}.json'}, {out / f'{name}.png'}", flush=True)
 
 
 if __name__ == "__main__":

@@ -36,7 +36,9 @@ def indirect_chunk(tracer: Tracer, plan: Plan, delta: DeltaLights, sampled: Samp
     plan.samples paths per texel (plan.seed).
 
     albedo: (F, 3) float64 per face; texel: (m,) int64 global indices (for the random numbers);
-    position, normal: (m, 3), basis: (m, 3, 3), C-contiguous float64.
+    position, normal: (m, 3), basis: (m, 3, 3), C-contiguous float64. Counts the rays as
+    "indirect.path" and "indirect.nee", and the path rays that were closest-hit queries (the
+    rest look for the sky) as "indirect.path.closest" (for the benchmarks' ceiling).
     """
     pairs = 1 + len(sampled.rects)
 
@@ -45,7 +47,7 @@ def indirect_chunk(tracer: Tracer, plan: Plan, delta: DeltaLights, sampled: Samp
 
     out = np.empty((len(CONFIGS), len(position), 3, 3))
     start = time.perf_counter()
-    path_rays, nee_rays = paths.indirect_texels(
+    path_rays, closest_rays, nee_rays = paths.indirect_texels(
         tracer.packet(), position, normal, basis, texel, *tracer.eps_terms, lattice(plan.samples),
         stream_key(plan.seed, "indirect"), keys(f"indirect1.{j}" for j in range(pairs)),
         keys(f"indirect1.{j}.order" for j in range(pairs)),
@@ -56,4 +58,5 @@ def indirect_chunk(tracer: Tracer, plan: Plan, delta: DeltaLights, sampled: Samp
     rays = max(path_rays + nee_rays, 1)
     tracer.count("indirect.path", path_rays, seconds * path_rays / rays)
     tracer.count("indirect.nee", nee_rays, seconds * nee_rays / rays)
+    tracer.count("indirect.path.closest", closest_rays, 0.0)
     return out

@@ -256,7 +256,7 @@ def indirect_texels(packet, position, normal, basis, texel, eps_base, eps_per_po
     albedo (F, 3), face_normal (F, 3) float64; kinds, vecs, delta_colors (L, C, 3): the delta
     emitters (jaxlm.baker.kernels.toward_light); rects, rect_colors as in `sampled_texels`;
     sky_colors (C, 3). out (C, m, 3, 3) float64: b_k [config, texel, k, rgb].
-    Returns (path rays, next-event rays).
+    Returns (path rays, of which closest-hit queries, next-event rays).
     """
     m, n_samples = position.shape[0], points.shape[0]
     n_configs, n_delta, n_rects = out.shape[0], kinds.shape[0], rects.shape[0]
@@ -291,7 +291,7 @@ def indirect_texels(packet, position, normal, basis, texel, eps_base, eps_per_po
             direction[p, 0], direction[p, 1], direction[p, 2] = ox, oy, oz
             alive[count] = p
             count += 1
-    path_rays, nee_rays = 0, 0
+    path_rays, closest_rays, nee_rays = 0, 0, 0
     nee = np.zeros((n_paths, n_configs, 3))
     capacity = n_paths * max(n_delta + n_rects, 1)
     shadow_origin = np.empty((capacity, 3), np.float32)
@@ -306,6 +306,7 @@ def indirect_texels(packet, position, normal, basis, texel, eps_base, eps_per_po
     for depth in range(1, bounces + 1):
         trace_closest(packet, origin, direction, alive, count, face, t)
         path_rays += count
+        closest_rays += count
         kept = 0
         for a in range(count):                      # hits become vertices, misses see the sky
             p = alive[a]
@@ -395,7 +396,7 @@ def indirect_texels(packet, position, normal, basis, texel, eps_base, eps_per_po
                     for rgb in range(3):
                         radiance[p, ci, rgb] += throughput[p, rgb] * sky_colors[ci, rgb]
     _shade_indirect(normal, basis, w_b, radiance, n_samples, out)
-    return path_rays, nee_rays
+    return path_rays, closest_rays, nee_rays
 
 
 @numba.njit(nogil=True, cache=True, inline="always")

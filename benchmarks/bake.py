@@ -16,8 +16,21 @@ charts leave about half of a 3500^2 atlas to padding and block rounding).
 Goals (issue 2 F): the direct pass traces at >= 70% of the raw embreex rate; the 12 M-texel
 direct bake finishes in <= 3 min on 2 cores within 6 GB of peak memory.
 
+GI rows (--gi-sizes, issue 16): the same level with a sky added (GI_SKY), 1 bounce, 64 samples,
+denoised, baked end to end (every stage from loading the scene to the denoised texels; peak
+memory). Then, in the same process, the pass rates against the packet tracer's raw rate on the
+same kind of rays, alternated (--raw-repeats times, medians) so that the shared machine's load
+hits both alike: the lighting of a slice of the bake's texels (GI_SLICE texels, in 8 runs of
+consecutive ones, as the bake's chunks), then the ceilings on as many rays: for the sampled
+pass, rays leaving the texels into their hemisphere, 16 side by side from each (one round of
+a texel's samples), occlusion queries; for the indirect pass, the same rays as closest-hit
+queries for its closest-hit share and as occlusion queries (one per texel, scattered) for the
+rest, mixed in the pass's proportions. Goals: both passes at >= 60% of their ceiling; 3500²
+(about 6.5 M texels) in <= 4 min and 8 GB, 4800² (about 12 M) in <= 8 min and 12 GB, on 2 cores.
+
 Run from the repository root (heavy; serialize with the other helpers):
-    flock /tmp/jaxlm-heavy.lock python -m benchmarks.bake [--sizes 1024 3500] [--out-dir DIR]
+    flock /tmp/jaxlm-heavy.lock python -m benchmarks.bake [--sizes 1024 3500] [--gi-sizes 3500]
+        [--out-dir DIR]
 --out-dir also keeps each bake as DIR/monastery_<size>.npz (`python -m benchmarks.data` makes
 the benchmark data's bakes without the timing).
 """
@@ -35,6 +48,79 @@ import time
 from pathlib import Path
 
 from jaxlm.reference.scenes import MONASTERY_SCENE
+
+GI_SKY = {"type": "sky", "radiance": [0.35, 0.45, 0.6]}   # jaxlm.studies.bake_noise's sky
+GI_SLICE = 1 << 16       # texels of the GI rate comparison
+GI_SAMPLES_SIDE_BY_SIDE = 16   # a round's samples of one texel, traced one after another
+
+
+def gi_scene(scene_path: str, size: int):
+    """The level of scene_path with GI_SKY added, at size², 1 bounce, 64 samples, denoised."""
+    from jaxlm.baker.scene import scene_from_dict
+
+    d = json.loads(Path(scene_path).read_text())
+    d["lights"].append(GI_SKY)
+    d["bake"].update(resolution=size, bounces=1, samples=64, denoise=True)
+    return scene_from_dict(d, Path(scene_path).parent)
+
+
+def gi_slice(n: int, total: int = GI_SLICE, runs: int = 8):
+    """(m,) int64: `runs` runs of consecutive texels spread over the n, m <= total."""
+    import numpy as np
+
+    length = min(total // runs, n // runs) or n
+    starts = np.linspace(0, n - length, runs).astype(np.int64)
+    return np.unique(np.concatenate([np.arange(a, a + length) for a in starts]))
+
+
+def gi_rates(scene, samples, threads: int | None, repeats: int) -> dict:
+    """Pass rates on a slice of the texels and their ceilings, alternated (module docstring)."""
+    from jaxlm.baker.lighting import compute_lighting
+    from jaxlm.baker.trace import Tracer, raw_ray_rate
+
+    tracer = Tracer(scene.vertices, scene.faces, threads=threads)
+    part = samples.take(gi_slice(len(samples.position)))
+    runs = []
+    for i in range(repeats):
+        before = dict(tracer.rays)
+        lighting = compute_lighting(scene, part, progress=False, tracer=tracer)
+        rays = {k: v - before.get(k, 0) for k, v in tracer.rays.items()}
+        sampled = rays.get("sky", 0) + rays.get("rect", 0)
+        indirect = rays.get("indirect.path", 0) + rays.get("indirect.nee", 0)
+        closest = rays.get("indirect.path.closest", 0)
+
+        def ceiling(n, **kind):
+            return raw_ray_rate(tracer, n=max(n, 1 << 16), seed=i, position=part.position,
+                                normal=part.normal, packets=True, **kind)
+
+        side_by_side = ceiling(sampled, per_origin=GI_SAMPLES_SIDE_BY_SIDE)
+        closest_rate = ceiling(closest, closest=True, per_origin=GI_SAMPLES_SIDE_BY_SIDE)
+        scattered = ceiling(indirect - closest)
+        runs.append({
+            "sampled": lighting.timings["sampled.rays_per_s"],
+            "indirect": lighting.timings["indirect.rays_per_s"],
+            "sampled_ceiling": side_by_side,
+            "indirect_ceiling": indirect / (closest / closest_rate + (indirect - closest) / scattered),
+            "closest_ceiling": closest_rate, "occlusion_ceiling": scattered})
+    return {"slice_texels": len(part.position),
+            **{k: statistics.median(r[k] for r in runs) for k in runs[0]}, "runs": runs}
+
+
+def gi_child(size: int, scene_path: str, threads: int | None, repeats: int) -> dict:
+    """The whole-level GI bake at size² end to end, then its pass rates against their ceilings."""
+    from jaxlm.baker.bake import bake_scene
+
+    t0 = time.perf_counter()
+    scene = gi_scene(scene_path, size)
+    load_s = time.perf_counter() - t0
+    result = bake_scene(scene, progress=False, threads=threads, log=None)
+    stages = {"load": load_s, **result.timings}
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2 ** 20
+    lighting = result.lighting
+    return {"size": size, "texels": len(result.texels), "threads": result.threads,
+            "rays": result.rays, "stages": stages, "total_s": sum(stages.values()),
+            "passes": {k: v for k, v in lighting.timings.items()}, "peak_rss_gb": peak,
+            **gi_rates(scene, result.samples, threads, repeats)}
 
 
 def bake_ray_rate(tracer, scene, samples, total_rays: int, max_rays: int = 4_000_000) -> float:
@@ -158,36 +244,89 @@ def print_table(rows: list[dict]) -> None:
               f"{'met' if r['peak_rss_gb'] <= 6 else 'NOT met'}")
 
 
+GI_GOALS = {3500: (240, 8), 4800: (480, 12)}   # size: (seconds, GB) on 2 cores
+
+
+def print_gi_table(rows: list[dict]) -> None:
+    print()
+    print(f"{'GI size':>7} {'texels':>11} {'sky rays':>13} {'path rays':>13} {'nee rays':>13} "
+          f"{'lighting s':>10} {'denoise s':>9} {'total s':>8} {'peak GB':>8}")
+    for r in rows:
+        print(f"{r['size']:>7} {r['texels']:>11,} {r['rays'].get('sky', 0):>13,} "
+              f"{r['rays'].get('indirect.path', 0):>13,} {r['rays'].get('indirect.nee', 0):>13,} "
+              f"{r['stages']['lighting']:>10.1f} {r['stages'].get('denoise', 0.0):>9.1f} "
+              f"{r['total_s']:>8.1f} {r['peak_rss_gb']:>8.2f}")
+    print(f"\n{'GI size':>7} {'pass':>9} {'bake Mray/s':>12} {'slice Mray/s':>13} "
+          f"{'ceiling':>8} {'ratio':>6}")
+    for r in rows:
+        for name in ("sampled", "indirect"):
+            print(f"{r['size']:>7} {name:>9} {r['passes'].get(name + '.rays_per_s', 0) / 1e6:>12.2f} "
+                  f"{r[name] / 1e6:>13.2f} {r[name + '_ceiling'] / 1e6:>8.2f} "
+                  f"{r[name] / r[name + '_ceiling']:>6.0%}")
+    print("bake Mray/s: the whole bake's pass; slice: the same pass on a slice of its texels "
+          "(median), alternated with its ceiling (median): raw packet rays of the same kind "
+          "(module docstring).\n")
+    for r in rows:
+        stages = ", ".join(f"{k} {v:.1f} s" for k, v in r["stages"].items())
+        print(f"GI {r['size']}: stages {stages}; threads {r['threads']}; slice "
+              f"{r['slice_texels']:,} texels; closest-hit ceiling {r['closest_ceiling'] / 1e6:.2f}, "
+              f"scattered occlusion {r['occlusion_ceiling'] / 1e6:.2f} Mrays/s")
+        for name in ("sampled", "indirect"):
+            ratio = r[name] / r[name + "_ceiling"]
+            print(f"goal GI {r['size']}: {name} pass at {ratio:.0%} of its ceiling (goal >= 60%): "
+                  f"{'met' if ratio >= 0.6 else 'NOT met'}")
+        if r["size"] in GI_GOALS:
+            seconds, gb = GI_GOALS[r["size"]]
+            print(f"goal GI {r['size']} ({r['texels']:,} texels): total {r['total_s']:.0f} s "
+                  f"(goal <= {seconds} s): {'met' if r['total_s'] <= seconds else 'NOT met'}; "
+                  f"peak {r['peak_rss_gb']:.2f} GB (goal <= {gb} GB): "
+                  f"{'met' if r['peak_rss_gb'] <= gb else 'NOT met'}")
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--sizes", type=int, nargs="+", default=[1024, 3500, 4800])
+    parser.add_argument("--sizes", type=int, nargs="+", default=[1024, 3500, 4800],
+                        help="direct-only bakes (none: 0)")
+    parser.add_argument("--gi-sizes", type=int, nargs="*", default=[],
+                        help="whole-level GI bakes (module docstring), e.g. 3500 4800")
     parser.add_argument("--scene", default=str(MONASTERY_SCENE))
     parser.add_argument("--threads", type=int, default=None, help="default: all cores")
     parser.add_argument("--out-dir", help="keep the bakes as OUT_DIR/monastery_<size>.npz")
     parser.add_argument("--raw-repeats", type=int, default=2)
     parser.add_argument("--child", type=int, help=argparse.SUPPRESS)
+    parser.add_argument("--gi-child", type=int, help=argparse.SUPPRESS)
     args = parser.parse_args()
     out_for = (lambda s: str(Path(args.out_dir) / f"monastery_{s}.npz")) if args.out_dir else (lambda s: None)
     if args.child:
         print(json.dumps(child(args.child, args.scene, args.threads, out_for(args.child), args.raw_repeats)))
         return 0
-    print(f"bake benchmark: {args.scene}, sizes {args.sizes}, cores {os.cpu_count()}")
-    rows = []
-    for size in args.sizes:
-        cmd = [sys.executable, __file__, "--child", str(size), "--scene", args.scene,
+    if args.gi_child:
+        print(json.dumps(gi_child(args.gi_child, args.scene, args.threads, args.raw_repeats)))
+        return 0
+    sizes = [s for s in args.sizes if s > 0]
+    print(f"bake benchmark: {args.scene}, direct sizes {sizes}, GI sizes {args.gi_sizes}, "
+          f"cores {os.cpu_count()}; load average {os.getloadavg()[0]:.2f}")
+    rows, gi_rows = [], []
+    for flag, size, into in [("--child", s, rows) for s in sizes] + [("--gi-child", s, gi_rows)
+                                                                      for s in args.gi_sizes]:
+        cmd = [sys.executable, __file__, flag, str(size), "--scene", args.scene,
                "--raw-repeats", str(args.raw_repeats)]
         if args.threads:
             cmd += ["--threads", str(args.threads)]
-        if args.out_dir:
+        if args.out_dir and flag == "--child":
             cmd += ["--out-dir", args.out_dir]
         t0 = time.perf_counter()
         proc = subprocess.run(cmd, capture_output=True, text=True)
         if proc.returncode != 0:
-            print(f"size {size}: failed\n{proc.stderr[-3000:]}")
+            print(f"{flag[2:]} {size}: failed\n{proc.stderr[-3000:]}")
             return 1
-        rows.append(json.loads(proc.stdout.strip().splitlines()[-1]))
-        print(f"size {size}: done in {time.perf_counter() - t0:.0f} s", flush=True)
-    print_table(rows)
+        into.append(json.loads(proc.stdout.strip().splitlines()[-1]))
+        print(f"{flag[2:]} {size}: done in {time.perf_counter() - t0:.0f} s; load average "
+              f"{os.getloadavg()[0]:.2f}", flush=True)
+    if rows:
+        print_table(rows)
+    if gi_rows:
+        print_gi_table(gi_rows)
     return 0
 
 

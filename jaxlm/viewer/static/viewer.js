@@ -436,9 +436,14 @@ class Viewer {
     const layout = this.layouts[this.view === "difference" ? "optimized" : this.view];
     const kib = (n) => `${(n / 1024).toFixed(1)} KiB`;
     const entry = layout.entry;
-    const lines = [`${this.view} (${entry.layout}${entry.role === "shipped" && this.view === "identity" ? ": OUT ships the identity layout" : ""}), ${this.config}`,
+    const shippedIdentity = entry.role === "shipped" && this.view === "identity" ? ", which OUT ships" : "";
+    const lines = [`${this.view} view: layout ${entry.layout}${shippedIdentity}, config ${this.config}`,
                    `resident, ${this.config} only: ${kib(layout.bytes.one)} (${layout.bytes.one} bytes)`,
                    `resident, hq + lq: ${kib(layout.bytes.both)} (${layout.bytes.both} bytes)`];
+    if (this.view === "optimized" && this.layouts.identity && this.layouts.identity !== layout) {
+      const identity = this.layouts.identity.bytes;
+      lines.push(`the identity layout: ${kib(identity.one)} one config, ${kib(identity.both)} both`);
+    }
     if (this.view === "difference") lines.push(`|optimized - float| x ${META.differenceGain}, float32 texels: ${kib(this.layouts.float.bytes.one)} per config`);
     lines.push(this.bptc ? "GPU path: BC6H/BC7 blocks via EXT_texture_compression_bptc" : "fallback: decoded half floats");
     document.getElementById("readout").textContent = lines.join("\n");

@@ -71,17 +71,23 @@ def warn_counts(counts: dict[str, int], what: str = "BC6H input") -> None:
 
 # ---------------------------------------------------------------- exact decoder arithmetic (JAX)
 
-def _qmax(signed: bool) -> int:
-    return 511 if signed else 1023
+def _qmax(signed: bool, bits=10):
+    """Largest endpoint magnitude of `bits`-bit endpoints (two's complement when signed).
+    bits: a Python int or a traced int32 (the two-region modes scan over their precisions)."""
+    return (1 << (bits - 1)) - 1 if signed else (1 << bits) - 1
 
 
-def _unquantize(q, signed: bool):
-    """10-bit endpoints (int32) → interpolation scale (int32), as the decoder does."""
+def _unquantize(q, signed: bool, bits=10):
+    """`bits`-bit endpoints (int32) → interpolation scale (int32), as the decoder does
+    (layout.unquantize: 10 bits give 64·q + 32; 16 bits are the scale itself)."""
     if not signed:
-        return jnp.where(q == 0, 0, jnp.where(q == 1023, 0xFFFF, q * 64 + 32))
+        unq = jnp.where(q == 0, 0, jnp.where(q == _qmax(False, bits), 0xFFFF,
+                                              ((q << 16) + 0x8000) >> bits))
+        return jnp.where(bits >= 15, q, unq)
     mag = jnp.abs(q)
-    unq = jnp.where(mag == 0, 0, jnp.where(mag >= 511, 0x7FFF, mag * 64 + 32))
-    return jnp.where(q < 0, -unq, unq)
+    unq = jnp.where(mag == 0, 0, jnp.where(mag >= _qmax(True, bits), 0x7FFF,
+                                           ((mag << 15) + 0x4000) >> (bits - 1)))
+    return jnp.where(bits >= 16, q, jnp.where(q < 0, -unq, unq))
 
 
 def _half_value(bits):
@@ -110,17 +116,21 @@ def _metric(x, metric: str):
     return x
 
 
-def _quantize(e, signed: bool):
-    """Continuous endpoints on the interpolation scale → nearest 10-bit endpoints (int32)."""
-    mag = jnp.clip(jnp.round((jnp.abs(e) - 32.0) / 64.0), 0, _qmax(signed)).astype(jnp.int32)
+def _quantize(e, signed: bool, bits: int = 10):
+    """Continuous endpoints on the interpolation scale → nearest `bits`-bit endpoints (int32)."""
+    step = jnp.exp2(jnp.float32(16) - bits)    # interpolation-scale units per step (signed too)
+    offset = jnp.where(bits >= 16, 0.0, step / 2)
+    mag = jnp.clip(jnp.round((jnp.abs(e) - offset) / step), 0, _qmax(signed, bits))
+    mag = mag.astype(jnp.int32)
     return jnp.where(e < 0, -mag, mag) if signed else mag
 
 
-def _palette_metric(q0, q1, signed, metric):
-    """Endpoints int32 (3,B) → metric of the 16 decoded palette entries, float32 (3,16,B)."""
-    u0 = _unquantize(q0, signed)[:, None]
-    u1 = _unquantize(q1, signed)[:, None]
-    return _metric(_decoded(u0, u1, _W4[None, :, None], signed), metric)
+def _palette_metric(q0, q1, signed, metric, bits=10, weights=_W4):
+    """Endpoints int32 (3,B) of `bits` bits → metric of the decoded palette entries for
+    interpolation `weights` int32 (K,), float32 (3,K,B)."""
+    u0 = _unquantize(q0, signed, bits)[:, None]
+    u1 = _unquantize(q1, signed, bits)[:, None]
+    return _metric(_decoded(u0, u1, weights[None, :, None], signed), metric)
 
 
 def _pick_texels(palette, target):
@@ -145,11 +155,12 @@ def _pick(palette, target):
     return index, err.sum(axis=0)
 
 
-def _texel_error(q0, q1, index, target, signed, metric):
-    """Per-channel squared error of endpoints (3,B) with fixed indices (16,B): (3,B)."""
-    u0 = _unquantize(q0, signed)[:, None]
-    u1 = _unquantize(q1, signed)[:, None]
-    value = _decoded(u0, u1, _W4[index][None], signed)
+def _texel_error(q0, q1, index, target, signed, metric, bits=10, weights=_W4):
+    """Per-channel squared error of `bits`-bit endpoints (3,B) with fixed indices (16,B)
+    into `weights`: (3,B)."""
+    u0 = _unquantize(q0, signed, bits)[:, None]
+    u1 = _unquantize(q1, signed, bits)[:, None]
+    value = _decoded(u0, u1, weights[index][None], signed)
     return jnp.sum((_metric(value, metric) - target) ** 2, axis=1)
 
 
@@ -216,15 +227,17 @@ def _least_squares(interp, weight, t, e0, e1):
             jnp.where(ok, (a11 * r2 - a12 * r1) / safe, e1))
 
 
-def _secant_weights(q0, q1, index, target, interp, tangent, signed, metric):
+def _secant_weights(q0, q1, index, target, interp, tangent, signed, metric, bits=10,
+                    weights=_W4):
     """LS weights (3,16,B) from the metric's secant slope between each texel's target and
     its current decoded value (the squared metric change per unit of the interpolation
     scale). The tangent at the target (`tangent`) is far too small for dark texels, whose
     value grows exponentially along the scale; the secant sees the error actually made.
+    Endpoints (3,B) have `bits` bits, indices (16,B) pick from `weights`.
     """
-    u0 = _unquantize(q0, signed)[:, None]
-    u1 = _unquantize(q1, signed)[:, None]
-    w = _W4[index][None]
+    u0 = _unquantize(q0, signed, bits)[:, None]
+    u1 = _unquantize(q1, signed, bits)[:, None]
+    w = weights[index][None]
     current = ((u0 * (64 - w) + u1 * w + 32) >> 6).astype(jnp.float32)
     du = current - interp
     dm = _metric(_decoded(u0, u1, w, signed), metric) - target
@@ -243,19 +256,24 @@ def _keep_better(best, cand):
 _NEIGHBOURS = tuple((d0, d1) for d0 in (-1, 0, 1) for d1 in (-1, 0, 1))
 
 
-def _polish(q0, q1, index, target, signed, metric):
+def _polish(q0, q1, index, target, signed, metric, bits=10, weights=_W4, limit=None):
     """Exact search over each channel's endpoint pairs within ±1, indices fixed.
 
-    A lax.scan over the 9 pairs: unrolled, XLA's fusion makes it 5x slower on CPU.
+    Endpoints (3,B) of `bits` bits; `limit` (None, or int (3,1)): the largest |q1 − q0| a
+    delta-coded mode stores, per channel. A lax.scan over the 9 pairs: unrolled, XLA's
+    fusion makes it 5x slower on CPU.
     """
-    lo, hi = (-512, 511) if signed else (0, 1023)
+    top = _qmax(signed, bits)
+    lo, hi = (-top if signed else 0), top
 
     def body(carry, delta):
         best_err, best0, best1 = carry
         c0 = jnp.clip(q0 + delta[0], lo, hi)
         c1 = jnp.clip(q1 + delta[1], lo, hi)
-        err = _texel_error(c0, c1, index, target, signed, metric)
+        err = _texel_error(c0, c1, index, target, signed, metric, bits, weights)
         better = err < best_err
+        if limit is not None:
+            better &= jnp.abs(c1 - c0) <= limit
         return (jnp.where(better, err, best_err), jnp.where(better, c0, best0),
                 jnp.where(better, c1, best1)), None
 
@@ -309,13 +327,11 @@ def _refine(e0, e1, target, signed, metric, steps, learning_rate):
 
 # ---------------------------------------------------------------- per-chunk encoder
 
-@partial(jax.jit, static_argnames=("signed", "metric", "iterations", "polish_rounds",
-                                   "refine_steps", "learning_rate"))
-def _encode_chunk(x, *, signed, metric, iterations, polish_rounds, refine_steps,
-                  learning_rate):
-    """Sanitized blocks float32 (3,16,B) → mode-11 endpoints int32 (3,B) ×2, indices (16,B).
+def mode11_fit(x, *, signed, metric, iterations, polish_rounds, refine_steps, learning_rate):
+    """The mode-11 fit of sanitized blocks float32 (3,16,B) (traced inside a jit).
 
-    The first texel's index is < 8 (its top bit is implicit), swapping endpoints if needed.
+    Returns the targets (target, interp, tangent: `_targets`) and the best (q0, q1 int32
+    (3,B), index int32 (16,B), err float32 (B,)); indices not yet flipped for texel 0.
     """
     target, interp, tangent = _targets(x, signed, metric)
     mean, axis, lo, hi = _principal_axis(interp)
@@ -357,7 +373,17 @@ def _encode_chunk(x, *, signed, metric, iterations, polish_rounds, refine_steps,
         q0, q1 = _polish(best[0], best[1], best[2], target, signed, metric)
         index, err = _pick(_palette_metric(q0, q1, signed, metric), target)
         best = _keep_better(best, (q0, q1, index, err))
-    q0, q1, index, _ = best
+    return (target, interp, tangent), best
+
+
+@partial(jax.jit, static_argnames=("signed", "metric", "iterations", "polish_rounds",
+                                   "refine_steps", "learning_rate"))
+def _encode_chunk(x, **options):
+    """Sanitized blocks float32 (3,16,B) → mode-11 endpoints int32 (3,B) ×2, indices (16,B).
+
+    The first texel's index is < 8 (its top bit is implicit), swapping endpoints if needed.
+    """
+    q0, q1, index, _ = mode11_fit(x, **options)[1]
     flip = index[0] >= 8
     return (jnp.where(flip, q1, q0), jnp.where(flip, q0, q1),
             jnp.where(flip, 15 - index, index))
@@ -394,30 +420,43 @@ def encode(blocks, *, signed: bool = False, metric: str = "log", iterations: int
     Values BC6H cannot hold are replaced and counted in a RuntimeWarning (see `sanitize`).
     Returns uint8 (B,16). Deterministic: same input and options → same bytes.
     """
+    if metric not in METRICS:
+        raise JaxlmError(f"BC6H encode: metric must be one of {METRICS}, got {metric!r}")
+    options = dict(signed=signed, metric=metric, iterations=iterations,
+                   polish_rounds=polish_rounds, refine_steps=refine_steps,
+                   learning_rate=learning_rate)
+    return encode_chunks(blocks, signed, lambda part: _encode_chunk(part, **options),
+                         _pack_chunk, chunk, progress)
+
+
+def _pack_chunk(q0, q1, index) -> np.ndarray:
+    """`_encode_chunk`'s block-last outputs → uint8 (B,16) mode-11 blocks."""
+    return pack_mode11(np.asarray(q0).T, np.asarray(q1).T, np.asarray(index).T)
+
+
+def encode_chunks(blocks, signed: bool, encode_chunk, pack, chunk: int,
+                  progress: bool) -> np.ndarray:
+    """Validate and sanitize blocks float (B,16,3), encode them in chunks, pack them.
+
+    encode_chunk: jitted, float32 (3,16,C) → block-last outputs; pack: those outputs →
+    uint8 (C,16). Chunks are padded to one power-of-two size (≥ 64, ≤ `chunk`): one
+    compilation per run. Returns uint8 (B,16).
+    """
     blocks = np.asarray(blocks)
     if blocks.ndim != 3 or blocks.shape[1:] != (16, 3):
         raise JaxlmError(f"BC6H encode: blocks must have shape (B, 16, 3), got {blocks.shape}")
-    if metric not in METRICS:
-        raise JaxlmError(f"BC6H encode: metric must be one of {METRICS}, got {metric!r}")
     x, counts = sanitize(blocks, signed=signed)
     warn_counts(counts)
     n = len(x)
     out = np.empty((n, 16), np.uint8)
-    # Chunks are padded to a power of two (≥ 64): few distinct shapes, few compilations.
     size = min(max(1, chunk), max(64, 1 << max(n - 1, 0).bit_length()))
     for start in tqdm(range(0, n, size), desc="BC6H", unit="chunk",
                       disable=None if progress else True):
         part = x[start:start + size]
-        pad = size - len(part)
-        if pad:  # fixed chunk shape: one compilation
-            part = np.concatenate([part, np.zeros((pad, 16, 3), np.float32)])
-        q0, q1, index = _encode_chunk(jnp.asarray(part.transpose(2, 1, 0)), signed=signed,
-                                      metric=metric, iterations=iterations,
-                                      polish_rounds=polish_rounds, refine_steps=refine_steps,
-                                      learning_rate=learning_rate)
-        keep = size - pad
-        out[start:start + keep] = pack_mode11(np.asarray(q0).T[:keep], np.asarray(q1).T[:keep],
-                                              np.asarray(index).T[:keep])
+        keep = len(part)
+        if keep < size:  # fixed chunk shape: one compilation
+            part = np.concatenate([part, np.zeros((size - keep, 16, 3), np.float32)])
+        out[start:start + keep] = pack(*encode_chunk(jnp.asarray(part.transpose(2, 1, 0))))[:keep]
     return out
 
 

@@ -100,6 +100,12 @@ class SampledLights:
                                else np.asarray(plan.sky.colors, np.float64)))
 
 
+def _rect_keys(plan: Plan, lights: SampledLights) -> np.ndarray:
+    """(Q,) uint64 the rects' random streams ("rect0", "rect1", ...) of plan.seed."""
+    return np.array([stream_key(plan.seed, f"rect{i}") for i in range(len(lights.rects))],
+                    np.uint64)
+
+
 def sampled_chunk(tracer: Tracer, plan: Plan, lights: SampledLights, texel: np.ndarray,
                   position: np.ndarray, normal: np.ndarray,
                   basis: np.ndarray) -> tuple[np.ndarray, int]:
@@ -111,8 +117,7 @@ def sampled_chunk(tracer: Tracer, plan: Plan, lights: SampledLights, texel: np.n
     (texel, rect) pairs (the rect cannot reach their hemisphere).
     """
     out = np.empty((len(position), N_CHANNELS))
-    rect_keys = np.array([stream_key(plan.seed, f"rect{i}") for i in range(len(lights.rects))],
-                         np.uint64)
+    rect_keys = _rect_keys(plan, lights)
     start = time.perf_counter()
     culled, rect_rays, sky_rays = paths.sampled_texels(
         tracer.packet(), position, normal, basis, texel, *tracer.eps_terms, lattice(plan.samples),
@@ -123,3 +128,22 @@ def sampled_chunk(tracer: Tracer, plan: Plan, lights: SampledLights, texel: np.n
     tracer.count("rect", rect_rays, seconds * rect_rays / rays)
     tracer.count("sky", sky_rays, seconds * sky_rays / rays)
     return out, culled
+
+
+def sampled_pass_rays(tracer: Tracer, plan: Plan, lights: SampledLights, texel: np.ndarray,
+                      position: np.ndarray, normal: np.ndarray,
+                      basis: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The rays `sampled_chunk` traces for these texels (arguments as there), in its order, for
+    replaying them through the bare tracer (benchmarks/bake.py): origin, direction (r, 3) and
+    tmax (r,), float32."""
+    m, s, q = len(position), plan.samples, len(lights.rects)
+    capacity = m * s * (q + 1)
+    origin = np.empty((capacity, 3), np.float32)
+    direction, tmax = np.empty((capacity, 3)), np.empty(capacity)
+    rect_keys = _rect_keys(plan, lights)
+    count, _ = paths.sampled_rays(
+        position, normal, basis, texel, *tracer.eps_terms, lattice(s), lights.rects, rect_keys,
+        stream_key(plan.seed, "sky"), bool(lights.sky_colors.max() > 0), origin, direction, tmax,
+        np.empty(capacity, np.int64), np.empty(capacity, np.int64), np.empty((capacity, paths.RECT_SUMS)),
+        np.zeros((m, q * paths.RECT_SUMS + paths.SKY_SUMS)), np.zeros((m, max(q, 1)), bool))
+    return origin[:count], direction[:count].astype(np.float32), tmax[:count].astype(np.float32)

@@ -19,13 +19,13 @@ import numpy as np
 from jaxlm.baker import embree
 from jaxlm.baker.kernels import FAR, ray_offset, shadow_ray
 from jaxlm.baker.sampling import (basis_lobes, cosine_around, lattice_point, lobe_integral,
-                                  rect_reaches, rect_sample, uniform)
+                                  rect_reaches, rect_sample, texel_shift, uniform)
 
 # Per-texel sums of the sampled pass: per rect, 7 (g_b0..2, g_n, Σ w_n ω xyz); then the sky's
 # 11 (Σ w_b0..2 and Σ w_n over all samples, the same over visible samples, Σ w_n ω xyz over
 # the occluded ones).
-_RECT_SUMS = 7
-_SKY_SUMS = 11
+RECT_SUMS = 7
+SKY_SUMS = 11
 
 
 @numba.njit(nogil=True, cache=True)
@@ -111,35 +111,75 @@ def sampled_texels(packet, position, normal, basis, texel, eps_base, eps_per_pos
     """
     m, n_samples, n_rects = position.shape[0], points.shape[0], rects.shape[0]
     has_sky = sky_colors.max() > 0.0
-    sky_slot = n_rects * _RECT_SUMS
-    sums = np.zeros((m, sky_slot + _SKY_SUMS))
+    sky_slot = n_rects * RECT_SUMS
+    sums = np.zeros((m, sky_slot + SKY_SUMS))
+    reached = np.zeros((m, max(n_rects, 1)), np.bool_)
     capacity = m * n_samples * (n_rects + 1)
     origin = np.empty((capacity, 3), np.float32)
     direction = np.empty((capacity, 3))
     tmax = np.empty(capacity)
     ray_texel = np.empty(capacity, np.int64)
     ray_slot = np.empty(capacity, np.int64)      # the sums the ray's weights go to
-    weight = np.empty((capacity, _RECT_SUMS))
-    reached = np.zeros((m, max(n_rects, 1)), np.bool_)
-    culled, rect_rays, count = 0, 0, 0
-    for i in range(m):
+    weight = np.empty((capacity, RECT_SUMS))
+    count, culled = sampled_rays(position, normal, basis, texel, eps_base, eps_per_position,
+                                 points, rects, rect_keys, sky_key, has_sky, origin, direction,
+                                 tmax, ray_texel, ray_slot, weight, sums, reached)
+    blocked = np.empty(count, np.bool_)
+    trace_occluded(packet, origin, direction, tmax, count, blocked)
+    rect_rays = 0
+    for r in range(count):
+        i, slot = ray_texel[r], ray_slot[r]
+        if slot != sky_slot:
+            rect_rays += 1
+            if not blocked[r]:
+                for k in range(RECT_SUMS):
+                    sums[i, slot + k] += weight[r, k]
+        elif blocked[r]:                          # the sky's occluded share of Σ w_n ω
+            for k in range(3):
+                sums[i, slot + 8 + k] += weight[r, 4 + k]
+        else:
+            for k in range(4):
+                sums[i, slot + 4 + k] += weight[r, k]
+    _shade_sampled(normal, basis, rects, rect_colors, sky_colors, has_sky, starts, reached,
+                   sums, n_samples, out)
+    return culled, rect_rays, count - rect_rays
+
+
+@numba.njit(nogil=True, cache=True, error_model="numpy")
+def sampled_rays(position, normal, basis, texel, eps_base, eps_per_position, points, rects,
+                 rect_keys, sky_key, has_sky, origin, direction, tmax, ray_texel, ray_slot,
+                 weight, sums, reached):
+    """Build the sampled pass's rays of m texels (arguments as in `sampled_texels`), texel by
+    texel, each texel's rect samples (rect by rect) then its sky samples; returns (rays,
+    culled (texel, rect) pairs).
+
+    Per ray r: origin (float32), direction, tmax, ray_texel, ray_slot (the first of its sums:
+    q · 7 for rect q, Q · 7 for the sky) and weight (7,) (what it adds when it reaches the
+    light: rect g_b0..2, w_n, w_n ω; sky w_b0..2, w_n, and w_n ω for when it is occluded). The
+    sky's totals over all samples go straight into sums; reached (m, Q): the rect can light
+    the texel's hemisphere.
+    """
+    sky_slot = rects.shape[0] * RECT_SUMS
+    culled, count = 0, 0
+    for i in range(position.shape[0]):
         x, y, z = position[i, 0], position[i, 1], position[i, 2]
         nx, ny, nz = normal[i, 0], normal[i, 1], normal[i, 2]
         e = ray_offset(x, y, z, eps_base, eps_per_position)
-        for q in range(n_rects):
+        for q in range(rects.shape[0]):
             if not rect_reaches(rects[q], x, y, z, nx, ny, nz):
                 culled += 1
                 continue
             reached[i, q] = True
-            for s in range(n_samples):
-                u0, u1 = lattice_point(points, s, rect_keys[q], texel[i])
+            shift0, shift1 = texel_shift(rect_keys[q], texel[i])
+            for s in range(points.shape[0]):
+                u0, u1 = lattice_point(points, s, shift0, shift1)
                 ok, ox, oy, oz, t, geometry, cos_n = rect_sample(rects[q], x, y, z, nx, ny, nz,
                                                                  u0, u1, e)
                 if not ok:
                     continue
                 _set_origin(origin, count, x, y, z, nx, ny, nz, e)
                 direction[count, 0], direction[count, 1], direction[count, 2] = ox, oy, oz
-                tmax[count], ray_texel[count], ray_slot[count] = t, i, q * _RECT_SUMS
+                tmax[count], ray_texel[count], ray_slot[count] = t, i, q * RECT_SUMS
                 w_n = geometry * cos_n
                 for k in range(3):
                     cos_b = ox * basis[i, k, 0] + oy * basis[i, k, 1] + oz * basis[i, k, 2]
@@ -149,8 +189,9 @@ def sampled_texels(packet, position, normal, basis, texel, eps_base, eps_per_pos
                 count += 1
         if not has_sky:
             continue
-        for s in range(n_samples):
-            u0, u1 = lattice_point(points, s, sky_key, texel[i])
+        shift0, shift1 = texel_shift(sky_key, texel[i])
+        for s in range(points.shape[0]):
+            u0, u1 = lattice_point(points, s, shift0, shift1)
             ox, oy, oz, c0, c1, c2, pdf = basis_lobes(basis, i, u0, u1)
             cos_n = ox * nx + oy * ny + oz * nz
             if not cos_n > 0.0:
@@ -166,26 +207,7 @@ def sampled_texels(packet, position, normal, basis, texel, eps_base, eps_per_pos
             weight[count, 0], weight[count, 1], weight[count, 2], weight[count, 3] = w0, w1, w2, w_n
             weight[count, 4], weight[count, 5], weight[count, 6] = w_n * ox, w_n * oy, w_n * oz
             count += 1
-    rect_rays = 0
-    for r in range(count):
-        rect_rays += ray_slot[r] != sky_slot
-    blocked = np.empty(count, np.bool_)
-    trace_occluded(packet, origin, direction, tmax, count, blocked)
-    for r in range(count):
-        i, slot = ray_texel[r], ray_slot[r]
-        if slot != sky_slot:
-            if not blocked[r]:
-                for k in range(_RECT_SUMS):
-                    sums[i, slot + k] += weight[r, k]
-        elif blocked[r]:                          # the sky's occluded share of Σ w_n ω
-            for k in range(3):
-                sums[i, slot + 8 + k] += weight[r, 4 + k]
-        else:
-            for k in range(4):
-                sums[i, slot + 4 + k] += weight[r, k]
-    _shade_sampled(normal, basis, rects, rect_colors, sky_colors, has_sky, starts, reached,
-                   sums, n_samples, out)
-    return culled, rect_rays, count - rect_rays
+    return count, culled
 
 
 @numba.njit(nogil=True, cache=True, error_model="numpy")
@@ -197,21 +219,22 @@ def _shade_sampled(normal, basis, rects, rect_colors, sky_colors, has_sky, start
     π n minus the occluded directions' share (a control variate: open texels get exactly n)."""
     values = np.empty(out.shape[1])
     score = np.empty(starts.shape[0])
-    sky_slot = rects.shape[0] * _RECT_SUMS
+    g = np.empty(3)
+    sky_slot = rects.shape[0] * RECT_SUMS
     for i in range(out.shape[0]):
         values[:] = 0.0
         score[:] = 0.0
         for q in range(rects.shape[0]):
             if not reached[i, q]:
                 continue
-            a = q * _RECT_SUMS
+            a = q * RECT_SUMS
             dx, dy, dz = _unit_or_zero(sums[i, a + 4], sums[i, a + 5], sums[i, a + 6])
             _add_light(values, score, rect_colors[q], starts, sums[i, a] / n_samples,
                        sums[i, a + 1] / n_samples, sums[i, a + 2] / n_samples,
                        sums[i, a + 3] / n_samples, dx, dy, dz)
         if has_sky:
             nx, ny, nz = normal[i, 0], normal[i, 1], normal[i, 2]
-            g = np.zeros(3)
+            g[:] = 0.0
             for k in range(3):
                 total = sums[i, sky_slot + k]
                 if total > 0.0:
@@ -239,8 +262,9 @@ def _first_vertex_randoms(points, texel, n_samples, first_keys, order_keys, out)
         for s in range(n_samples):
             order_value[s] = uniform(order_keys[j], texel * n_samples + s, 0)
         order = np.argsort(order_value, kind="mergesort")
+        shift0, shift1 = texel_shift(first_keys[j], texel)
         for s in range(n_samples):
-            out[s, 2 * j], out[s, 2 * j + 1] = lattice_point(points, order[s], first_keys[j], texel)
+            out[s, 2 * j], out[s, 2 * j + 1] = lattice_point(points, order[s], shift0, shift1)
 
 
 @numba.njit(nogil=True, cache=True, error_model="numpy")
@@ -280,8 +304,9 @@ def indirect_texels(packet, position, normal, basis, texel, eps_base, eps_per_po
         x, y, z = position[i, 0], position[i, 1], position[i, 2]
         nx, ny, nz = normal[i, 0], normal[i, 1], normal[i, 2]
         e = ray_offset(x, y, z, eps_base, eps_per_position)
+        shift0, shift1 = texel_shift(path_key, texel[i])
         for s in range(n_samples):
-            u0, u1 = lattice_point(points, s, path_key, texel[i])
+            u0, u1 = lattice_point(points, s, shift0, shift1)
             ox, oy, oz, c0, c1, c2, pdf = basis_lobes(basis, i, u0, u1)
             if not ox * nx + oy * ny + oz * nz > 0.0:
                 continue

@@ -5,7 +5,7 @@ Every random number is a hash of (seed, stream, index, dimension): `stream_key(s
 in Python, then `uniform(key, index, dim)` in the loops, so a texel's samples depend on nothing
 else: not on the chunking, not on the thread count, not on other texels. The per-texel sample
 sets are a rank-1 lattice (the R_d sequence, low discrepancy for any count, `lattice`) with a
-random shift per texel (Cranley-Patterson rotation, `lattice_point`).
+random shift per texel (Cranley-Patterson rotation, `texel_shift`, `lattice_point`).
 """
 
 from __future__ import annotations
@@ -59,11 +59,16 @@ def lattice(samples: int) -> np.ndarray:
 
 
 @numba.njit(nogil=True, cache=True, inline="always")
-def lattice_point(points, s, key, texel):
-    """(u0, u1): lattice point s of `points` (S, 2) shifted at random for `texel` (the shift
-    from stream `key`, dimensions 0 and 1)."""
-    return ((points[s, 0] + uniform(key, texel, 0)) % 1.0,
-            (points[s, 1] + uniform(key, texel, 1)) % 1.0)
+def texel_shift(key, texel):
+    """(s0, s1): the random shift of `texel`'s lattice in stream `key` (dimensions 0 and 1)."""
+    return uniform(key, texel, 0), uniform(key, texel, 1)
+
+
+@numba.njit(nogil=True, cache=True, inline="always")
+def lattice_point(points, s, shift0, shift1):
+    """(u0, u1): lattice point s of `points` (S, 2) moved by a texel's shift (`texel_shift`),
+    modulo 1."""
+    return (points[s, 0] + shift0) % 1.0, (points[s, 1] + shift1) % 1.0
 
 
 def round_seed(seed: int, round_: int) -> int:

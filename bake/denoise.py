@@ -1,4 +1,5 @@
-"""Denoise the stochastic part of a bake with Intel Open Image Denoise's lightmap filter.
+"""Denoise the stochastic part of a bake: noise-guided smoothing within charts, and Intel Open
+Image Denoise's lightmap filter on the charts too small for it (see "Noise guidance" below).
 
 OIDN ("RTLightmap", HDR) is a convolutional network with a receptive field far wider than the
 texel xatlas leaves between charts, and it sees the atlas as one image. Three things keep charts
@@ -24,22 +25,27 @@ Per-chart tiles with private margins would isolate charts fully, but real levels
 thousands of charts of a few texels (the monastery at 1024²: 35k charts, mean 6 texels), for
 which such a canvas is 60x the texel count; the atlas itself is ~1-5x.
 
-After OIDN, an edge-aware a-trous filter within each chart (`smooth_charts`) averages what
-OIDN leaves (~1.5% at 64 samples on the monastery, against the merge rule's 1%) where the
-lighting is smooth, and stops at chart borders, creases (normals) and light edges (relative
-luminance steps, per map). It also smooths the sampled light's dir (OIDN takes no signed
-values; a sky dir at 64 samples scatters by ~1.5 degrees), as dom-weighted vectors.
-
 Noise guidance (issue 15): the lighting stage measures each stochastic channel's standard error
-(`Lighting.variance`, from independent rounds). With it the denoiser moves a texel only as far
-as its noise calls for: (a) the smoothing's range stop also stops at differences larger than
-`NOISE_STOP` standard errors of the two texels (SVGF-like: where the noise is low, real detail
-such as a contact shadow or a sky occlusion gradient is above it and stays); (b) every denoised
-colour channel is clamped to its noisy value ± `CLAMP_SE` standard errors (and >= 0); (c) a map
-whose relative standard error (of its RGB sum, against the texel's exact + sampled light) is at
-or below the noise target (`bake.noise_target`, else `KEEP_REL_SE`) keeps its noisy value, and
-its dir too for a dom map. The smoothing also stops at changes of the RNM basis orientation
-(like the normal stop) and leaves charts of fewer than `SMALL_CHART` texels to OIDN alone.
+(`Lighting.variance`, from independent rounds), and the denoiser moves a texel only as far as
+its noise calls for:
+(a) the estimate is pooled over the 5x5 texels around each one, within its chart and frame
+    (`pool_variance`, as SVGF does): one texel's, from 4 rounds, is too rough to steer by;
+(b) an edge-aware a-trous filter within each chart (`smooth_charts`, SVGF-like) averages
+    texels whose difference is within `NOISE_STOP` standard errors (carried through its
+    levels), and stops at chart borders, creases (normals) and larger differences: where the
+    noise is low, real detail such as a contact shadow or a sky occlusion gradient is above it
+    and stays. It averages the b maps in a form that does not turn with the RNM basis
+    (`basis_free`: texture frames turn fast on curved meshes, at the poles of a sphere's
+    mapping), the dom maps, and the sampled light's dir as dom-weighted vectors;
+(c) charts of fewer than `SMALL_CHART` texels, too small to average within, go to OIDN (all
+    charts do when the noise is unknown or the smoothing is off);
+(d) every denoised colour channel is clamped to its noisy value ± `CLAMP_SE` standard errors
+    (and >= 0), and a map whose relative standard error (of its RGB sum, against the texel's
+    exact + sampled light) is at or below the noise target (`bake.noise_target`, else
+    `KEEP_REL_SE`) keeps its noisy value, and its dir too for a dom map.
+Measured on the curved Mitsuba case at 64 samples, objects' texels (median / p90 error): OIDN
+then the smoothing with fixed relative stops and per-texel variance 5.35% / 21.2%; this
+4.30% / 18.2% (tests/bake/test_denoise_mitsuba.py).
 
 Only sampled effects are denoised (sky, rect lights, indirect: `Lighting.stochastic`); delta
 lights are exact (`Lighting.delta`) and are recombined untouched by the lighting stage's own
@@ -75,7 +81,7 @@ FILL_RADIUS = 6     # its truncation
 SMOOTH_LEVELS = 4        # a-trous levels: steps 1, 2, 4, 8 texels, a reach of 2 (2^L - 1) = 30
 SMOOTH_SIGMA = 0.1       # range stop: relative luminance difference of a map, per level ...
 SMOOTH_DECAY = 0.5       # ... times this at each level
-SMOOTH_NORMAL_POWER = 64.0   # normal stop: weight (n_i . n_j)^power; the basis stop likewise
+SMOOTH_NORMAL_POWER = 16.0   # normal stop: weight (n_i . n_j)^power; the basis stop likewise
 NOISE_STOP = 2.0     # range stop on noise: weight exp(-d² / (2 NOISE_STOP² (var_i + var_j)))
 CLAMP_SE = 2.0       # a denoised value stays within its noisy value ± CLAMP_SE standard errors
 # (on the curved Mitsuba case at 1,024 spp, objects only: p90 7.1% at 3, 6.6% at 2; raw 6.0%)
@@ -229,13 +235,24 @@ def denoise_atlas(values: np.ndarray, texel_xy: np.ndarray, atlas_size, chart_id
     return out
 
 
+@numba.njit(cache=True, inline="always")
+def _alike(normal, basis, i, j):
+    """The smallest cosine between texels i and j of their normals (N, 3) and of each of their
+    RNM basis normals (N, 3, 3): 1 for the same frame, <= 0 for one turned by 90 degrees or more."""
+    cos = normal[i, 0] * normal[j, 0] + normal[i, 1] * normal[j, 1] + normal[i, 2] * normal[j, 2]
+    for k in range(3):
+        cos = min(cos, basis[i, k, 0] * basis[j, k, 0] + basis[i, k, 1] * basis[j, k, 1]
+                  + basis[i, k, 2] * basis[j, k, 2])
+    return cos
+
+
 @numba.njit(parallel=True, cache=True)
 def _atrous_level(values, var, n_guide, normal, basis, chart, dark, lut, xy, width, step, sigma,
                   power, noise_stop, out, var_out):
     """One a-trous level: out[i] = the normalised weighted mean of values over the 5x5 taps
     `step` texels apart around texel i, each weighted by the B3 spline, the normal and basis
-    stops and the range stops of the first n_guide RGB maps (relative, and against the noise
-    var (N, n_guide) of each map's RGB sum); var_out[i] = Σ w² var_j / (Σ w)², the variance
+    stops and the range stop of the first n_guide RGB maps (against the noise var (N, n_guide)
+    of each map's RGB sum, relative where a pair's noise is unknown: inf); var_out[i] = Σ w² var_j / (Σ w)², the variance
     carried through (texels taken as independent). Taps off the atlas, empty, dark or in
     another chart count 0. Texel order and sums are fixed: the same bytes on any thread count."""
     n, c = values.shape
@@ -261,22 +278,19 @@ def _atrous_level(values, var, n_guide, normal, basis, chart, dark, lut, xy, wid
                 j = lut[y * width + x]
                 if j < 0 or dark[j] or chart[j] != chart[i]:
                     continue
-                cos = normal[i, 0] * normal[j, 0] + normal[i, 1] * normal[j, 1] \
-                    + normal[i, 2] * normal[j, 2]
-                for k in range(3):
-                    cos = min(cos, basis[i, k, 0] * basis[j, k, 0] + basis[i, k, 1] * basis[j, k, 1]
-                              + basis[i, k, 2] * basis[j, k, 2])
+                cos = _alike(normal, basis, i, j)
                 if cos <= 0.0:
                     continue
                 worst = 0.0
                 for m in range(n_guide):
                     gi = values[i, 3 * m] + values[i, 3 * m + 1] + values[i, 3 * m + 2]
                     gj = values[j, 3 * m] + values[j, 3 * m + 1] + values[j, 3 * m + 2]
-                    if gi + gj > 0.0:
-                        r = 2.0 * (gi - gj) / (sigma * (gi + gj))
-                        worst = max(worst, r * r)
                     spread = var[i, m] + var[j, m]
-                    if spread < np.inf and gi != gj:
+                    if not spread < np.inf:          # noise unknown: the relative stop
+                        if gi + gj > 0.0:
+                            r = 2.0 * (gi - gj) / (sigma * (gi + gj))
+                            worst = max(worst, r * r)
+                    elif gi != gj:
                         worst = max(worst, (gi - gj) ** 2 / (noise_stop ** 2 * spread)
                                     if spread > 0.0 else np.inf)
                 w = _B3[dx + 2] * _B3[dy + 2] * cos ** power * np.exp(-0.5 * worst)
@@ -291,6 +305,75 @@ def _atrous_level(values, var, n_guide, normal, basis, chart, dark, lut, xy, wid
             out[i, k] = acc[k] / total
         for m in range(n_guide):
             var_out[i, m] = acc_var[m] / (total * total)
+
+
+@numba.njit(parallel=True, cache=True)
+def _pool_level(var, normal, basis, chart, dark, lut, xy, width, power, out):
+    """out[i] = the weighted mean of var (N, C) over the 5x5 texels around texel i, each weighted
+    by the B3 spline and (`_alike`)^power; taps off the atlas, empty, dark or in another chart
+    count 0, and dark texels keep their own. Fixed order: the same bytes on any thread count."""
+    n, c = var.shape
+    height = lut.shape[0] // width
+    for i in numba.prange(n):
+        if dark[i]:
+            for k in range(c):
+                out[i, k] = var[i, k]
+            continue
+        acc = np.zeros(c)
+        total = 0.0
+        for dy in range(-2, 3):
+            y = xy[i, 1] + dy
+            if y < 0 or y >= height:
+                continue
+            for dx in range(-2, 3):
+                x = xy[i, 0] + dx
+                if x < 0 or x >= width:
+                    continue
+                j = lut[y * width + x]
+                if j < 0 or dark[j] or chart[j] != chart[i]:
+                    continue
+                cos = _alike(normal, basis, i, j)
+                if cos <= 0.0:
+                    continue
+                w = _B3[dx + 2] * _B3[dy + 2] * cos ** power
+                total += w
+                for k in range(c):
+                    acc[k] += w * var[j, k]
+        for k in range(c):
+            out[i, k] = acc[k] / total
+
+
+def _atlas_lut(xy: np.ndarray, atlas_size) -> np.ndarray:
+    """int64 (W·H,) the sample at each flat atlas pixel, -1 where none; xy: int64 (N, 2)."""
+    width, height = int(atlas_size[0]), int(atlas_size[1])
+    lut = np.full(width * height, -1, np.int64)
+    lut[xy[:, 1] * width + xy[:, 0]] = np.arange(len(xy))
+    return lut
+
+
+def pool_variance(variance: np.ndarray, lit: np.ndarray, normal: np.ndarray, chart: np.ndarray,
+                  texel_xy: np.ndarray, atlas_size, *, basis: np.ndarray | None = None,
+                  power: float = SMOOTH_NORMAL_POWER) -> np.ndarray:
+    """Each lit texel's noise variance averaged with its neighbours' (as SVGF does): from 4
+    rounds one texel's estimate has 3 degrees of freedom, so its standard error comes out at
+    half the true one or less for ~1 texel in 7 (chi-square), and a clamp to a few standard
+    errors then pins that texel at its noisy value: a speckle. Averaged over the 5x5 texels
+    around it of its own chart and frame (B3 spline times the normal and basis stop of
+    `smooth_charts`), it has tens.
+
+    variance: float (N, C) per-channel variances; lit: bool (N,) texels with sampled light (the
+    others neither change nor contribute); normal: (N, 3); chart: int (N,); texel_xy: int (N, 2);
+    atlas_size: (W, H); basis: (N, 3, 3) or None (no basis stop). Returns float32 (N, C).
+    """
+    xy = np.ascontiguousarray(texel_xy, np.int64)
+    if basis is None:
+        basis = np.broadcast_to(np.eye(3), (len(xy), 3, 3))
+    var = np.ascontiguousarray(variance, np.float64)
+    out = np.empty_like(var)
+    _pool_level(var, np.ascontiguousarray(normal, np.float64), np.ascontiguousarray(basis, np.float64),
+                np.ascontiguousarray(chart, np.int64), ~np.asarray(lit, bool), _atlas_lut(xy, atlas_size),
+                xy, int(atlas_size[0]), power, out)
+    return out.astype(np.float32)
 
 
 def smooth_charts(values: np.ndarray, n_guide: int, normal: np.ndarray, chart: np.ndarray,
@@ -312,15 +395,15 @@ def smooth_charts(values: np.ndarray, n_guide: int, normal: np.ndarray, chart: n
     through the levels). Every result is a convex combination of texels of its own chart
     (no leaks across charts, no new extremes); texels whose guide maps are all 0 (no sampled
     light) or whose chart has fewer than small_chart texels neither change nor contribute.
-    The range stop compares each map's mean RGB relatively, 2|g_i - g_j| / (g_i + g_j) against
-    sigma · decay^level, and against the noise, |g_i - g_j| against noise_stop·sqrt(var_i +
-    var_j), so a contact shadow or a light's edge stays sharp while differences at the noise
-    level are averaged away.
+    The range stop compares each map's RGB sum against the noise, |g_i - g_j| against
+    noise_stop·sqrt(var_i + var_j) with the variance carried through the levels (as SVGF does),
+    so a contact shadow or a light's edge stays sharp while differences at the noise level are
+    averaged away; where the noise of a pair is unknown (inf) it compares relatively,
+    2|g_i - g_j| / (g_i + g_j) against sigma · decay^level.
     """
-    width, height = int(atlas_size[0]), int(atlas_size[1])
     xy = np.ascontiguousarray(texel_xy, np.int64)
-    lut = np.full(width * height, -1, np.int64)
-    lut[xy[:, 1] * width + xy[:, 0]] = np.arange(len(xy))
+    lut = _atlas_lut(xy, atlas_size)
+    width = int(atlas_size[0])
     v = np.array(values, np.float32)                 # a private copy: the levels swap buffers
     chart = np.ascontiguousarray(chart, np.int64)
     _, chart_index, chart_size = np.unique(chart, return_inverse=True, return_counts=True)
@@ -358,35 +441,73 @@ def relative(se: np.ndarray, total: np.ndarray) -> np.ndarray:
     return np.divide(se, total, out=np.where(se > 0, np.inf, 0.0), where=total > 0)
 
 
+def basis_tangents(basis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The tangential unit parts u (N, 3, 3) of orthonormal RNM bases (N, 3, 3) (b_k = n/√3 +
+    √(2/3) u_k, Σ u_k = 0) and their normal n = Σ b_k / √3 (N, 3), float64."""
+    basis = np.asarray(basis, np.float64)
+    n = basis.sum(axis=1) / np.sqrt(3.0)
+    return (basis - n[:, None, :] / np.sqrt(3.0)) / np.sqrt(2.0 / 3.0), n
+
+
+def basis_free(b: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The three b maps (N, 3 lobes, 3 RGB) as a level s = mean_k b_k (N, 3 RGB) and a world
+    tangent vector g = (2/3) Σ_k b_k u_k (N, 3 RGB, 3 xyz), so that b_k = s + g·u_k exactly: a
+    form that does not turn with the basis (u: `basis_tangents`). float64."""
+    return b.mean(axis=1), (2.0 / 3.0) * np.einsum("nkc,nkx->ncx", b, u)
+
+
+def basis_bound(s: np.ndarray, g: np.ndarray, u: np.ndarray, n: np.ndarray) -> np.ndarray:
+    """`basis_free` undone at a texel's own basis (u, n: `basis_tangents`), g first projected
+    onto its tangent plane: (N, 3 lobes, 3 RGB) float64."""
+    g = g - np.einsum("ncx,nx->nc", g, n)[..., None] * n[:, None, :]
+    return s[:, None, :] + np.einsum("ncx,nkx->nkc", g, u)
+
+
 def _smooth_stochastic(stochastic: np.ndarray, variance: np.ndarray, samples,
                        chart: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """smooth_charts on a bake's denoised stochastic part (N, 30) float32: its colour maps and
-    its dir vectors (weighted by the dom luminance, so a texel's direction counts as much as its
-    light, then renormalised), once per distinct config, guided by the noise variance (N, 30)
-    of the raw samples. samples: jaxlm.baker.types.Samples (normal, basis, texel_xy,
+    """smooth_charts on a bake's sampled part (N, 30) float32, once per distinct config: its dom
+    maps, its b maps in `basis_free` form (so that texels whose RNM bases turn against each
+    other, as texture frames do on curved meshes, still average the same light; the normal stop
+    stays) and its dir vectors (weighted by the dom luminance, so a texel's direction counts as
+    much as its light, then renormalised); guided by dom and s and their noise variance (from
+    the per-channel variance (N, 30); s's as if its three lobes' noise were fully correlated:
+    they share their rays). samples: jaxlm.baker.types.Samples (normal, basis, texel_xy,
     atlas_size); chart: int (N,). Returns float32 (N, 30) and the variance of each colour map's
-    RGB sum carried through the smoothing, float32 (N, 8) (maps as in `map_stderr`)."""
+    RGB sum carried through the smoothing, float32 (N, 8) (maps as in `map_stderr`; a b map's
+    scaled as its s)."""
     first = CONFIGS[0]
     distinct = [first] + [c for c in CONFIGS[1:]
                           if not np.array_equal(stochastic[:, config_columns(c)], stochastic[:, config_columns(first)])]
+    u, n = basis_tangents(samples.basis)
     map_var = map_stderr(variance) ** 2                 # (N, 4 per config)
-    columns, guide_var = [], []
+    guides, rest, guide_var = [], [], []
     for c in distinct:
-        weight = stochastic[:, map_columns(c, "dom")].mean(axis=1, dtype=np.float64)[:, None]
-        columns += [stochastic[:, map_columns(c, "dom", "b2")], stochastic[:, map_columns(c, "dir")] * weight]
-        guide_var.append(map_var[:, 4 * CONFIGS.index(c):4 * CONFIGS.index(c) + 4])
-    colour = np.concatenate(columns[0::2], axis=1)
-    vectors = np.concatenate(columns[1::2], axis=1)
-    smoothed, carried = smooth_charts(np.concatenate([colour, vectors], axis=1), colour.shape[1] // 3,
-                                      samples.normal, chart, samples.texel_xy, samples.atlas_size,
-                                      variance=np.concatenate(guide_var, axis=1), basis=samples.basis)
+        level, tangent = basis_free(stochastic[:, map_columns(c, "b0", "b2")].astype(np.float64).reshape(-1, 3, 3), u)
+        dom = stochastic[:, map_columns(c, "dom")]
+        weight = dom.mean(axis=1, dtype=np.float64)[:, None]
+        own = map_var[:, 4 * CONFIGS.index(c):4 * CONFIGS.index(c) + 4]
+        guides += [dom, level]
+        rest += [tangent.reshape(-1, 9), stochastic[:, map_columns(c, "dir")] * weight]
+        guide_var += [own[:, 0], np.sqrt(own[:, 1:]).mean(axis=1) ** 2]
+    smoothed, carried = smooth_charts(np.concatenate(guides + rest, axis=1), len(guides), samples.normal,
+                                      chart, samples.texel_xy, samples.atlas_size,
+                                      variance=np.stack(guide_var, axis=1))
     out = stochastic.copy()
     out_var = np.empty((len(out), 4 * len(CONFIGS)), np.float32)
-    vector_start = colour.shape[1]
     for k, c in enumerate(distinct):
-        out[:, map_columns(c, "dom", "b2")] = smoothed[:, 12 * k:12 * k + 12]
-        out[:, map_columns(c, "dir")] = unit_or_zero(smoothed[:, vector_start + 3 * k:vector_start + 3 * k + 3])
-        out_var[:, 4 * CONFIGS.index(c):4 * CONFIGS.index(c) + 4] = carried[:, 4 * k:4 * k + 4]
+        dom, level = smoothed[:, 6 * k:6 * k + 3], smoothed[:, 6 * k + 3:6 * k + 6]
+        at = 6 * len(distinct) + 12 * k
+        tangent, vector = smoothed[:, at:at + 9].reshape(-1, 3, 3), smoothed[:, at + 9:at + 12]
+        out[:, map_columns(c, "dom")] = dom
+        out[:, map_columns(c, "b0", "b2")] = basis_bound(level.astype(np.float64), tangent.astype(np.float64),
+                                                         u, n).reshape(-1, 9)
+        out[:, map_columns(c, "dir")] = unit_or_zero(vector)
+        m = 4 * CONFIGS.index(c)
+        known = guide_var[2 * k + 1]
+        shrink = np.divide(carried[:, 2 * k + 1], known, out=np.ones(len(out)),
+                           where=(known > 0) & (known < np.inf))
+        out_var[:, m] = carried[:, 2 * k]
+        out_var[:, m + 1:m + 4] = map_var[:, m + 1:m + 4] * shrink[:, None]
     for c in CONFIGS:
         if c not in distinct:
             out[:, config_columns(c)] = out[:, config_columns(first)]
@@ -479,10 +600,25 @@ def denoise_lighting(lighting, samples, *, enabled: bool = True, smooth: bool = 
     chart = samples.extra.get("chart")
     if chart is None:
         chart = chart_labels(samples.texel_xy, samples.atlas_size)
-    variance = lighting.variance if lighting.variance is not None else np.full(stochastic.shape, np.inf, np.float32)
+    dark = ~np.any(stochastic[:, COLOUR_CHANNELS] > 0, axis=1)
+    guided = smooth and lighting.variance is not None
+    if lighting.variance is None:
+        variance = np.full(stochastic.shape, np.inf, np.float32)
+    else:
+        variance = lighting.variance.copy()
+        variance[:, COLOUR_CHANNELS] = pool_variance(variance[:, COLOUR_CHANNELS], ~dark, samples.normal,
+                                                     chart, samples.texel_xy, samples.atlas_size,
+                                                     basis=samples.basis)
+    # OIDN takes the charts the smoothing leaves alone (too small), or every chart when the
+    # noise is unknown or the smoothing is off: on the curved Mitsuba case at 64 samples, OIDN
+    # before the noise-guided smoothing raised the objects' p90 error from 18.5% to 20.8%
+    _, chart_index, chart_size = np.unique(chart, return_inverse=True, return_counts=True)
+    to_oidn = (chart_size[chart_index.reshape(-1)] < SMALL_CHART) | (not guided)
     denoised = stochastic.copy()
-    denoised[:, COLOUR_CHANNELS] = denoise_atlas(stochastic[:, COLOUR_CHANNELS], samples.texel_xy,
-                                                 samples.atlas_size, chart, progress=progress)
+    if to_oidn.any():
+        denoised[np.ix_(to_oidn, COLOUR_CHANNELS)] = denoise_atlas(
+            stochastic[np.ix_(to_oidn, COLOUR_CHANNELS)], samples.texel_xy[to_oidn], samples.atlas_size,
+            np.asarray(chart)[to_oidn], progress=progress)
     denoised = clamp_to_noise(denoised, stochastic, variance)
     lighting.timings["denoise.oidn"] = time.perf_counter() - t0
     carried = map_stderr(variance) ** 2
@@ -497,7 +633,6 @@ def denoise_lighting(lighting, samples, *, enabled: bool = True, smooth: bool = 
     # a texel that none of its samples' sampled light reached (under a box, inside a wall)
     # stays black: OIDN would lend it its neighbours' light (on the Cornell box, 162 of 168
     # such texels at 4096 samples)
-    dark = ~np.any(stochastic[:, COLOUR_CHANNELS] > 0, axis=1)
     denoised[dark] = stochastic[dark]
     texels = combine(lighting.delta, denoised)
     after = np.where(quiet, before, relative(np.sqrt(carried.astype(np.float64)), level))

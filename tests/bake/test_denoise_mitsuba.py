@@ -5,7 +5,7 @@ between two walls; sun and sky; one bounce; resolution 80) baked as a user would
 denoiser on, at 64 and 1,024 samples per texel. Per-basis irradiance over every lit entry of
 200 seeded texels anywhere and 200 on the objects against Mitsuba at 4,096 samples (the
 reference's own noise is part of the error): on each set the median and 90th percentile
-relative error and the bias Σ baker / Σ Mitsuba - 1 must meet the issue's goals (but one, see GOALS). Before noise guidance the denoiser moved texels on such objects by
+relative error and the bias Σ baker / Σ Mitsuba - 1 must meet the issue's goals. Before noise guidance the denoiser moved texels on such objects by
 50-100%: the p90 bound is what catches that. `pytest -s` prints the figures.
 """
 
@@ -20,10 +20,11 @@ pytestmark = pytest.mark.mitsuba
 if reason := mitsuba_ref.unavailable():
     pytest.skip(reason, allow_module_level=True)
 
-# (samples per texel, texel set) -> (median, p90, |bias|): the issue's goals, but for the
-# objects' texels at 64 samples, which reach only ~5.4% and ~21% (measured: 5.35%, 21.2%,
-# -0.38%; the reference's own noise moves these by ~0.5%): there the bound is what was reached
-GOALS = {(64, "anywhere"): (0.05, 0.20, 0.01), (64, "on the objects"): (0.06, 0.23, 0.01),
+# (samples per texel, texel set) -> (median, p90, |bias|): the issue's goals (measured: 64
+# samples 2.64% / 15.0% / +0.22% anywhere, 4.30% / 18.2% / +0.19% on the objects; 1,024
+# samples 1.06% / 5.7% / -0.02% and 1.64% / 6.9% / +0.05%; the reference's own noise moves
+# these by ~0.5%)
+GOALS = {(64, "anywhere"): (0.05, 0.20, 0.01), (64, "on the objects"): (0.05, 0.20, 0.01),
          (1024, "anywhere"): (0.03, 0.15, 0.005), (1024, "on the objects"): (0.03, 0.15, 0.005)}
 OBJECT_FACES = 6      # faces before this are the floor and the walls (two triangles each)
 

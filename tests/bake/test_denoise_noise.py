@@ -78,3 +78,57 @@ def test_baked_npz_stores_the_noise_and_loads_without_it(tmp_path):
     for bad in (baked.noise[:, :4], -baked.noise, np.full_like(baked.noise, np.inf)):
         with pytest.raises(JaxlmError, match="'noise'"):
             Baked.from_arrays({**arrays, "noise": bad})
+
+
+def turned_bases(n, seed):
+    """(n, 3, 3) orthonormal RNM bases about +z, each turned by a random angle about it."""
+    b0 = np.array([[np.sqrt(2 / 3), 0, 1 / np.sqrt(3)], [-1 / np.sqrt(6), 1 / np.sqrt(2), 1 / np.sqrt(3)],
+                   [-1 / np.sqrt(6), -1 / np.sqrt(2), 1 / np.sqrt(3)]])
+    a = np.random.default_rng(seed).uniform(0, 2 * np.pi, n)
+    turn = np.zeros((n, 3, 3))
+    turn[:, 0, 0], turn[:, 0, 1], turn[:, 1, 0], turn[:, 1, 1] = np.cos(a), -np.sin(a), np.sin(a), np.cos(a)
+    turn[:, 2, 2] = 1
+    return np.einsum("nij,kj->nki", turn, b0)
+
+
+def test_b_maps_average_in_a_form_that_does_not_turn_with_the_basis():
+    basis = turned_bases(50, seed=1)
+    u, n = dn.basis_tangents(basis)
+    light = np.array([0.3, 0.5, 0.2])                          # an L1 field: b_k = 1 + b_k·light
+    b = (1.0 + basis @ light)[..., None].repeat(3, axis=2)   # (n, 3 lobes, 3 RGB)
+    s, g = dn.basis_free(b, u)
+    np.testing.assert_allclose(dn.basis_bound(s, g, u, n), b, atol=1e-12)   # exact both ways
+    np.testing.assert_allclose(s, s[:1].repeat(50, 0), atol=1e-12)          # the same for every turn
+    np.testing.assert_allclose(g, g[:1].repeat(50, 0), atol=1e-12)
+    moved = dn.basis_bound(s[::-1], g[::-1], u, n)                           # another texel's values
+    np.testing.assert_allclose(moved, b, atol=1e-12)
+
+
+def test_pooled_variance_tames_the_rough_per_texel_estimate_within_each_chart():
+    xy, box = atlas((8, 40, 8, 40), (8, 40, 40, 72))            # two charts that touch
+    n = len(xy)
+    true = np.where(box == 0, 1.0, 4.0)[:, None] * np.ones((1, 3))
+    rough = true * np.random.default_rng(3).chisquare(3, (n, 1)) / 3    # 4 rounds: 3 dof
+    normal = np.tile([0.0, 0.0, 1.0], (n, 1))
+    pooled = dn.pool_variance(rough, np.ones(n, bool), normal, box, xy, (128, 128))
+    inner = (xy[:, 1] > 10) & (xy[:, 1] < 38) & (np.abs(xy[:, 0] - 40) > 3)
+    assert np.std(rough[inner] / true[inner]) > 0.7            # chi-square, 3 dof: 0.82
+    assert np.std(pooled[inner] / true[inner]) < 0.3           # ~40 dof: ~0.22
+    for x in (39, 40):                                         # their borders do not mix
+        border = xy[:, 0] == x
+        assert abs(pooled[border].mean() / true[border].mean() - 1) < 0.15
+
+
+def test_oidn_runs_only_on_charts_too_small_to_smooth(monkeypatch):
+    xy, _ = atlas((8, 72, 8, 72), (80, 83, 80, 83), (90, 92, 90, 94))   # 64², 9 and 8 texels
+    n = len(xy)
+    stochastic = np.zeros((n, 30), np.float32)
+    stochastic[:, COLOUR] = mc_noise(np.ones(n), 0.05, seed=4, channels=len(COLOUR))
+    seen = []
+    atlas_denoise = dn.denoise_atlas
+    monkeypatch.setattr(dn, "denoise_atlas", lambda v, *a, **k: seen.append(len(v)) or atlas_denoise(v, *a, **k))
+    dn.denoise_lighting(lighting_of(np.zeros((n, 30)), stochastic, stderr=0.05), flat_samples(xy), progress=False)
+    assert seen == [17]
+    dn.denoise_lighting(lighting_of(np.zeros((n, 30)), stochastic, stderr=0.05), flat_samples(xy),
+                        smooth=False, progress=False)
+    assert seen == [17, n]

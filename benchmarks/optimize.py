@@ -1,4 +1,9 @@
-"""Benchmark `jaxlm optimize`: layouts identity / sorted / optimized on real bakes.
+"""Benchmark `jaxlm optimize`: layouts identity / sorted / optimized / blocks on real bakes.
+
+The headline is the resident bytes a game pays, BC payload plus the indirection, with hq and
+lq resident (ten maps) and with one config resident (five maps), against identity's; the
+payload alone stays as a detail column. A layout the command's fallback replaced (it lost to
+identity on both one-config bytes and error) is shown as "asked → shipped".
 
 Each run is a child process `python -m jaxlm optimize BAKED -o OUT --layout L -q`, timed
 wall-clock, with its peak memory from os.wait4 (ru_maxrss of that child alone); the numbers
@@ -15,7 +20,8 @@ or a synthetic bake:
   flock /tmp/jaxlm-heavy.lock python -m benchmarks.optimize --synthetic 12000000 --layouts optimized
 
 Goals (issue 4): optimized mean RMSLE over the eight lighting maps <= identity's at <= 62 % of
-its BC bytes; the full optimize on 12 M texels <= 5 min on 2 cores and <= 8 GB peak.
+its BC bytes (payload only, as the issue set it; the line also gives the totals); the full
+optimize on 12 M texels <= 5 min on 2 cores and <= 8 GB peak.
 """
 
 from __future__ import annotations
@@ -36,7 +42,7 @@ from jaxlm.contracts.baked import Baked
 from jaxlm.studies.bc_blocks import lighting_rmsle
 from jaxlm.studies.data import monastery_bake
 
-LAYOUTS = ("identity", "sorted", "optimized")
+LAYOUTS = ("identity", "sorted", "optimized", "blocks")
 
 
 def run_child(baked: Path, out: Path, layout: str, seed: int) -> tuple[float, float, dict]:
@@ -63,8 +69,9 @@ def layout_table(baked: Path, repeats: int, seed: int, layouts=LAYOUTS) -> list[
             rows.append({"layout": layout, "wall": statistics.median(walls), "peak_gb": max(r[1] for r in runs),
                          "report": report})
             # One line per finished layout, in case a long run is cut short before the table.
-            print(f"done {layout}: wall {rows[-1]['wall']:.1f} s, peak {rows[-1]['peak_gb']:.2f} GB, "
-                  f"M {report['M']:,}, BC bytes {report['bytes']['bc']:,}, mean lighting RMSLE "
+            print(f"done {layout} (shipped {report['layout']}): wall {rows[-1]['wall']:.1f} s, peak "
+                  f"{rows[-1]['peak_gb']:.2f} GB, M {report['M']:,}, bytes {report['bytes']['total_both']:,} hq+lq / "
+                  f"{report['bytes']['total_one']:,} one config (BC payload {report['bytes']['bc']:,}), mean lighting RMSLE "
                   f"{report['mean_rmsle_lighting']:.5f}, stages {json.dumps({k: round(v, 1) for k, v in report['times_s'].items()})}",
                   flush=True)
     return rows
@@ -75,23 +82,31 @@ def print_layouts(name: str, rows: list[dict]) -> None:
     rep0 = rows[0]["report"]
     print(f"\n## {name}: N = {rep0['N']:,} texels, baked atlas {rep0['baked_atlas_size']}, "
           f"raw float32 {rep0['bytes']['raw_float32'] / 2**20:.1f} MiB")
-    head = (f"| layout | M | atlas | BC bytes | vs identity | mean RMSLE (8 lighting) | vs identity "
-            f"| max rel err | merge s | blocks s | encode s | errors s | write s | wall s | peak GB |")
+    head = ("| layout | M | atlas | bytes hq+lq | vs identity | bytes one config | vs identity | BC payload "
+            "| indirection | mean RMSLE (8 lighting) | vs identity | max rel err | merge s | blocks s | encode s "
+            "| errors s | write s | wall s | peak GB |")
     print(head)
     print("|" + "---|" * (head.count("|") - 1))
     for r in rows:
-        rep, t = r["report"], r["report"]["times_s"]
-        print(f"| {r['layout']} | {rep['M']:,} | {rep['atlas_size'][0]}x{rep['atlas_size'][1]} "
-              f"| {rep['bytes']['bc']:,} | {rep['bytes']['bc'] / ident['bytes']['bc']:.1%} "
+        rep, t, b = r["report"], r["report"]["times_s"], r["report"]["bytes"]
+        shipped = r["layout"] if rep["layout"] == r["layout"] else f"{r['layout']} → {rep['layout']}"
+        print(f"| {shipped} | {rep['M']:,} | {rep['atlas_size'][0]}x{rep['atlas_size'][1]} "
+              f"| {b['total_both']:,} | {b['total_vs_identity_both']:.1%} | {b['total_one']:,} "
+              f"| {b['total_vs_identity_one']:.1%} | {b['bc']:,} | {b['indirection']:,} "
               f"| {rep['mean_rmsle_lighting']:.5f} | {rep['mean_rmsle_lighting'] / ident['mean_rmsle_lighting']:.2f}x "
               f"| {rep['max_rel_err_lighting']:.3g} | {t['merge']:.1f} | {t['blocks']:.1f} | {t['encode']:.1f} "
               f"| {t['decode_errors']:.1f} | {t['write']:.1f} | {r['wall']:.1f} | {r['peak_gb']:.2f} |")
-    opt = next(r for r in rows if r["layout"] == "optimized")
+    opt = next((r for r in rows if r["layout"] == "optimized"), None)
+    if opt is None:
+        return
     o = opt["report"]
     if ident["layout"] == "identity":
         ratio = o["bytes"]["bc"] / ident["bytes"]["bc"]
-        print(f"goal RMSLE <= identity at <= 62 % bytes: {'met' if o['mean_rmsle_lighting'] <= ident['mean_rmsle_lighting'] and ratio <= 0.62 else 'NOT met'} "
-              f"({o['mean_rmsle_lighting']:.5f} vs {ident['mean_rmsle_lighting']:.5f} at {ratio:.1%})")
+        print(f"goal RMSLE <= identity at <= 62 % bytes (payload only): "
+              f"{'met' if o['mean_rmsle_lighting'] <= ident['mean_rmsle_lighting'] and ratio <= 0.62 else 'NOT met'} "
+              f"({o['mean_rmsle_lighting']:.5f} vs {ident['mean_rmsle_lighting']:.5f} at {ratio:.1%} of the payload; "
+              f"with the indirection {o['bytes']['total_vs_identity_both']:.1%} of identity's bytes with hq+lq resident, "
+              f"{o['bytes']['total_vs_identity_one']:.1%} with one config; shipped {o['layout']})")
     if o["N"] >= 10_000_000:
         print(f"goal 12 M texels <= 300 s and <= 8 GB: {'met' if opt['wall'] <= 300 and opt['peak_gb'] <= 8 else 'NOT met'} "
               f"({opt['wall']:.0f} s, {opt['peak_gb']:.2f} GB)")

@@ -176,3 +176,17 @@ def test_cli_writes_the_viewer_folder_and_replaces_only_a_viewer(box, tmp_path, 
     assert main([*args, "-o", str(tmp_path / "mine")]) == 2       # not a viewer: refused
     assert "not a jaxlm view output" in capsys.readouterr().err
     assert [p.name for p in (tmp_path / "mine").iterdir()] == ["notes.txt"]
+
+
+@pytest.mark.slow
+def test_an_identity_out_is_both_the_optimized_and_the_identity_view(chromium, yard_level, tmp_path):
+    baked, _, identity = yard_level.load()
+    size = (96, 96)
+    view(baked, identity, tmp_path / "v", size=size)
+    reference = render_all(baked, optimized=identity, size=size).optimized
+    for page in open_viewer(chromium, tmp_path / "v"):
+        for name in ("identity", "optimized"):
+            mean, far_off = compare(page.shown(name, "hq"), reference)
+            assert mean <= MEAN_LIMIT and far_off <= FAR_OFF_LIMIT, (name, mean, far_off)
+            assert "layout identity, which OUT ships" in page.text("readout")
+        check_every_view_draws(page, baked, size)

@@ -436,8 +436,8 @@ class Viewer {
     const layout = this.layouts[this.view === "difference" ? "optimized" : this.view];
     const kib = (n) => `${(n / 1024).toFixed(1)} KiB`;
     const entry = layout.entry;
-    const shippedIdentity = entry.role === "shipped" && this.view === "identity" ? ", which OUT ships" : "";
-    const lines = [`${this.view} view: layout ${entry.layout}${shippedIdentity}, config ${this.config}`,
+    const shipped = entry.role === "shipped" ? ", which OUT ships" : "";
+    const lines = [`${this.view} view: layout ${entry.layout}${shipped}, config ${this.config}`,
                    `resident, ${this.config} only: ${kib(layout.bytes.one)} (${layout.bytes.one} bytes)`,
                    `resident, hq + lq: ${kib(layout.bytes.both)} (${layout.bytes.both} bytes)`];
     if (this.view === "optimized" && this.layouts.identity && this.layouts.identity !== layout) {

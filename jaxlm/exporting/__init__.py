@@ -91,19 +91,25 @@ def export(baked: Baked, shipped: Optimized, output: str | os.PathLike, *, ident
     comparison = identity_for(baked, shipped, identity, log) if with_identity else None
     blob = glb_bytes(baked, shipped, comparison, include_float=include_float)
     layouts = (shipped.layout or "unknown",) + ((IDENTITY,) if comparison is not None else ())
-    validation = None
     with atomic_path(path) as tmp:
         tmp.write_bytes(blob)
-        if validate == "always" or (validate == "auto" and find_validator() is not None):
-            validation = validate_glb(tmp)
-            if validation.errors:
-                raise JaxlmError(f"the glTF validator rejects the GLB ({validation.errors} errors): "
-                                 + "; ".join(validation.messages[:3]))
-            say(f"glTF validator: {validation.errors} errors, {validation.warnings} warnings, "
-                f"{validation.infos} infos")
-        else:
-            say("glTF validator not installed (scripts/setup.sh): not validated")
+        validation = checked(tmp, validate, say)
     return ExportResult(path, len(blob), layouts, validation)
+
+
+def checked(path: Path, validate: str, say: Callable[[str], None]) -> Validation | None:
+    """Run the validator on the written temporary `path` as `validate` asks (see `export`);
+    JaxlmError naming the first errors when it rejects the file. None: not validated."""
+    if validate == "never" or (validate == "auto" and find_validator() is None):
+        say("glTF validator " + ("skipped (--validate never)" if validate == "never"
+                                 else "not installed (scripts/setup.sh): not validated"))
+        return None
+    validation = validate_glb(path)
+    if validation.errors:
+        raise JaxlmError(f"the glTF validator rejects the GLB ({validation.errors} errors): "
+                         + "; ".join(validation.error_messages[:3]))
+    say(f"glTF validator: {validation.errors} errors, {validation.warnings} warnings, {validation.infos} infos")
+    return validation
 
 
 def export_file(baked_path: str | os.PathLike, out_dir: str | os.PathLike, output: str | os.PathLike, *,

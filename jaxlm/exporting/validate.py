@@ -15,16 +15,19 @@ from jaxlm.contracts.errors import JaxlmError
 # Where scripts/setup.sh installs it: <repository>/.node/node_modules/gltf-validator.
 SETUP_VALIDATOR = Path(__file__).resolve().parents[2] / ".node" / "node_modules" / "gltf-validator"
 VALIDATOR_ENV = "JAXLM_GLTF_VALIDATOR"   # another install folder of the npm package
+ERROR_SEVERITY = 0                       # the validator's severities: 0 error, 1 warning, 2 info, 3 hint
 
 
 @dataclass(frozen=True)
 class Validation:
-    """What the validator said: counts per severity and the issues' messages (code: message)."""
+    """What the validator said: counts per severity, the issues' messages ("code: message
+    (JSON pointer)") and, of those, the errors'."""
 
     errors: int
     warnings: int
     infos: int
     messages: tuple[str, ...]
+    error_messages: tuple[str, ...] = ()
 
 
 def find_validator() -> tuple[str, Path] | None:
@@ -59,5 +62,6 @@ def validate_glb(path: str | os.PathLike, timeout: float = 120.0) -> Validation:
         raise JaxlmError(f"the glTF validator failed: {done.stderr.strip()[:300]}")
     report = json.loads(done.stdout)
     issues = report["issues"]
-    return Validation(issues["numErrors"], issues["numWarnings"], issues["numInfos"],
-                      tuple(f"{m['code']}: {m['message']} ({m.get('pointer', '')})" for m in issues["messages"]))
+    text = [f"{m['code']}: {m['message']} ({m.get('pointer', '')})" for m in issues["messages"]]
+    errors = [t for t, m in zip(text, issues["messages"]) if m.get("severity") == ERROR_SEVERITY]
+    return Validation(issues["numErrors"], issues["numWarnings"], issues["numInfos"], tuple(text), tuple(errors))

@@ -95,7 +95,7 @@ def test_the_khronos_validator_accepts_the_glb(box, tmp_path):
     assert any("UNSUPPORTED_EXTENSION" in m and "MSFT_texture_dds" in m for m in result.validation.messages)
 
 
-def test_a_glb_the_validator_rejects_fails_and_is_not_written(box, tmp_path, monkeypatch):
+def test_a_glb_the_validator_rejects_fails_and_is_not_written(box, tmp_path, monkeypatch, capsys):
     needs_validator()
     real = E.glb_bytes
 
@@ -108,9 +108,12 @@ def test_a_glb_the_validator_rejects_fails_and_is_not_written(box, tmp_path, mon
         return builder.glb()
 
     monkeypatch.setattr(E, "glb_bytes", broken)
-    with pytest.raises(JaxlmError, match="validator rejects"):
+    with pytest.raises(JaxlmError, match=r"validator rejects the GLB \(4 errors\): ACCESSOR_TOO_LONG"):
         exported(box, tmp_path, validate="auto")
     assert list(tmp_path.iterdir()) == []
+    baked_path, out = box      # the command: exit 2, one line, nothing written
+    assert main(["export", str(baked_path), str(out), "-o", str(tmp_path / "a.glb"), "--no-identity"]) == 2
+    assert "ACCESSOR_TOO_LONG" in capsys.readouterr().err and list(tmp_path.iterdir()) == []
 
 
 def test_validate_always_without_the_validator_is_one_error(box, tmp_path, monkeypatch):

@@ -25,6 +25,7 @@ from jaxlm.contracts.errors import JaxlmError
 from jaxlm.contracts.files import atomic_dir, check_output
 from jaxlm.contracts.optimized import Optimized
 from jaxlm.exporting import export, identity_for
+from jaxlm.exporting.scene import check_exportable
 from jaxlm.rendering import BACKGROUND, Camera, default_camera, render_all
 from jaxlm.rendering.sampling import runtime_shader
 
@@ -100,8 +101,8 @@ def data_script(named: dict[str, bytes]) -> str:
 
 def view(baked: Baked, shipped: Optimized, out_dir: str | os.PathLike, *, identity: Optimized | None = None,
          with_identity: bool = True, size: tuple[int, int] = (512, 512), camera: Camera | None = None,
-         force: bool = False,
-         validate: str = "auto", inputs: tuple = (), log: Callable[[str], None] | None = None) -> ViewResult:
+         force: bool = False, validate: str = "auto", inputs: tuple = (),
+         log: Callable[[str], None] | None = None) -> ViewResult:
     """Write the viewer of `shipped` (an OUT made from `baked`) into the folder `out_dir`,
     atomically. size (W, H): the canvas, and the image size whose exposure the page uses;
     camera: where it opens (default: `jaxlm render`'s). identity / with_identity / validate / log as in
@@ -109,6 +110,7 @@ def view(baked: Baked, shipped: Optimized, out_dir: str | os.PathLike, *, identi
     if not (1 <= size[0] <= 8192 and 1 <= size[1] <= 8192):
         raise JaxlmError(f"viewer size {size[0]}x{size[1]}: each side must lie in 1..8192")
     check_output(out_dir, inputs=inputs, kind=KIND, force=force, what="-o")
+    check_exportable(baked)
     shipped.check_baked(baked)
     comparison = identity_for(baked, shipped, identity, log) if with_identity else None
     camera = camera or default_camera(baked, size)

@@ -45,7 +45,7 @@ its noise calls for:
     `KEEP_REL_SE`) keeps its noisy value, and its dir too for a dom map.
 Measured on the curved Mitsuba case at 64 samples, objects' texels (median / p90 error): OIDN
 then the smoothing with fixed relative stops and per-texel variance 5.35% / 21.2%; this
-4.30% / 18.2% (tests/bake/test_denoise_mitsuba.py).
+4.22% / 18.3% (tests/bake/test_denoise_mitsuba.py).
 
 Only sampled effects are denoised (sky, rect lights, indirect: `Lighting.stochastic`); delta
 lights are exact (`Lighting.delta`) and are recombined untouched by the lighting stage's own
@@ -354,12 +354,13 @@ def _atlas_lut(xy: np.ndarray, atlas_size) -> np.ndarray:
 def pool_variance(variance: np.ndarray, lit: np.ndarray, normal: np.ndarray, chart: np.ndarray,
                   texel_xy: np.ndarray, atlas_size, *, basis: np.ndarray | None = None,
                   power: float = SMOOTH_NORMAL_POWER) -> np.ndarray:
-    """Each lit texel's noise variance averaged with its neighbours' (as SVGF does): from 4
-    rounds one texel's estimate has 3 degrees of freedom, so its standard error comes out at
-    half the true one or less for ~1 texel in 7 (chi-square), and a clamp to a few standard
-    errors then pins that texel at its noisy value: a speckle. Averaged over the 5x5 texels
-    around it of its own chart and frame (B3 spline times the normal and basis stop of
-    `smooth_charts`), it has tens.
+    """Each lit texel's noise variance averaged with its neighbours' (as SVGF does), or its own
+    where that is larger: from 4 rounds one texel's estimate has 3 degrees of freedom, so its
+    standard error comes out at half the true one or less for ~1 texel in 7 (chi-square), and a
+    clamp to a few standard errors then pins that texel at its noisy value: a speckle. Averaged
+    over the 5x5 texels around it of its own chart and frame (B3 spline times the normal and
+    basis stop of `smooth_charts`), it has tens; a texel whose own rounds disagree far more
+    than its neighbours' (a firefly) keeps its own, so that it can move as far as its noise.
 
     variance: float (N, C) per-channel variances; lit: bool (N,) texels with sampled light (the
     others neither change nor contribute); normal: (N, 3); chart: int (N,); texel_xy: int (N, 2);
@@ -373,7 +374,7 @@ def pool_variance(variance: np.ndarray, lit: np.ndarray, normal: np.ndarray, cha
     _pool_level(var, np.ascontiguousarray(normal, np.float64), np.ascontiguousarray(basis, np.float64),
                 np.ascontiguousarray(chart, np.int64), ~np.asarray(lit, bool), _atlas_lut(xy, atlas_size),
                 xy, int(atlas_size[0]), power, out)
-    return out.astype(np.float32)
+    return np.maximum(out, var).astype(np.float32)
 
 
 def smooth_charts(values: np.ndarray, n_guide: int, normal: np.ndarray, chart: np.ndarray,

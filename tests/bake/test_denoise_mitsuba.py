@@ -21,8 +21,8 @@ if reason := mitsuba_ref.unavailable():
     pytest.skip(reason, allow_module_level=True)
 
 # (samples per texel, texel set) -> (median, p90, |bias|): the goals (measured: 64
-# samples 2.64% / 15.0% / +0.22% anywhere, 4.30% / 18.2% / +0.19% on the objects; 1,024
-# samples 1.06% / 5.7% / -0.02% and 1.64% / 6.9% / +0.05%; the reference's own noise moves
+# samples 2.59% / 14.9% / +0.18% anywhere, 4.22% / 18.3% / +0.18% on the objects; 1,024
+# samples 1.05% / 5.6% / -0.03% and 1.64% / 6.9% / +0.04%; the reference's own noise moves
 # these by ~0.5%)
 GOALS = {(64, "anywhere"): (0.05, 0.20, 0.01), (64, "on the objects"): (0.05, 0.20, 0.01),
          (1024, "anywhere"): (0.03, 0.15, 0.005), (1024, "on the objects"): (0.03, 0.15, 0.005)}

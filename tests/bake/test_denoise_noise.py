@@ -104,19 +104,20 @@ def test_b_maps_average_in_a_form_that_does_not_turn_with_the_basis():
     np.testing.assert_allclose(moved, b, atol=1e-12)
 
 
-def test_pooled_variance_tames_the_rough_per_texel_estimate_within_each_chart():
+def test_pooled_variance_lifts_the_rough_per_texel_underestimates_within_each_chart():
     xy, box = atlas((8, 40, 8, 40), (8, 40, 40, 72))            # two charts that touch
     n = len(xy)
     true = np.where(box == 0, 1.0, 4.0)[:, None] * np.ones((1, 3))
     rough = true * np.random.default_rng(3).chisquare(3, (n, 1)) / 3    # 4 rounds: 3 dof
+    rough[box == 1] = 4.0                                      # the bright chart's, exact
     normal = np.tile([0.0, 0.0, 1.0], (n, 1))
     pooled = dn.pool_variance(rough, np.ones(n, bool), normal, box, xy, (128, 128))
-    inner = (xy[:, 1] > 10) & (xy[:, 1] < 38) & (np.abs(xy[:, 0] - 40) > 3)
-    assert np.std(rough[inner] / true[inner]) > 0.7            # chi-square, 3 dof: 0.82
-    assert np.std(pooled[inner] / true[inner]) < 0.3           # ~40 dof: ~0.22
-    for x in (39, 40):                                         # their borders do not mix
-        border = xy[:, 0] == x
-        assert abs(pooled[border].mean() / true[border].mean() - 1) < 0.15
+    assert np.all(pooled >= rough.astype(np.float32))          # a firefly keeps its own
+    inner = (box == 0) & (xy[:, 1] > 10) & (xy[:, 1] < 38) & (xy[:, 0] > 10) & (xy[:, 0] < 36)
+    assert np.mean(rough[inner, 0] < 0.5) > 0.25               # chi-square, 3 dof: 32%
+    assert np.mean(pooled[inner, 0] < 0.5) < 0.01
+    # the border column beside the 4x brighter chart pools nothing of it (mixed: ~1.7x)
+    assert pooled[xy[:, 0] == 39].mean() < 1.2 * pooled[inner].mean()
 
 
 def test_oidn_runs_only_on_charts_too_small_to_smooth(monkeypatch):

@@ -32,7 +32,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxlm import bc
-from jaxlm.bc import bc6h, layout
+from jaxlm.bc import bc6h, bc6h_modes, layout
 from jaxlm.bc.encoding import PRESETS
 from jaxlm.bc.synthetic import direction_image, hdr_scene_image, lighting_image
 from jaxlm.contracts.arrays import fill_index
@@ -89,7 +89,7 @@ def ispc_encode(image: np.ndarray, profile: str) -> bytes:
 
 def jaxlm_encode(image: np.ndarray, preset: str) -> bytes:
     """BC6H (UF16) blocks of float32 (H, W, 3), sides multiples of 4, with a `jaxlm encode` preset."""
-    return bc6h.encode(bc.image_to_blocks(image), **PRESETS[preset]).tobytes()
+    return bc6h_modes.encode(bc.image_to_blocks(image), **PRESETS[preset]).tobytes()
 
 
 def bcdec(data: bytes, h: int, w: int) -> np.ndarray:

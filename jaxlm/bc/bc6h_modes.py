@@ -129,24 +129,31 @@ def _masked_axis(interp, member):
 
 def partition_estimates(interp):
     """Estimated two-region error of each of the 32 partitions, float32 (32,B): per subset,
-    the squared spread off its principal axis plus its 8-level quantization along it."""
+    the spread off its principal axis (trace − largest eigenvalue of its scatter matrix)
+    plus the 8-level quantization along the axis (≈ 1/49 of the spread along it).
 
-    def subset_cost(member):
-        count = jnp.maximum(member.sum(0), 1.0)
-        mean = (interp * member).sum(1) / count
-        dev = (interp - mean[:, None]) * member
-        total = jnp.sum(dev * dev, axis=(0, 1))
-        e0, e1 = _masked_axis(interp, member)
-        along = e1 - e0
-        length2 = jnp.sum(along * along, 0)
-        spread = jnp.sum((dev * along[:, None]).sum(0) ** 2, 0) / jnp.maximum(length2, 1e-6)
-        return jnp.maximum(total - spread, 0.0) + member.sum(0) * length2 / (12.0 * 49.0)
-
-    def one(subset):
-        member = (subset == 1).astype(jnp.float32)[:, None] * jnp.ones_like(interp[0])
-        return subset_cost(1.0 - member) + subset_cost(member)
-
-    return jax.lax.map(one, _PARTITIONS)
+    The subsets' moments are (32,16)×(16,B) matrix products of the texels' deviations from
+    the block mean (centred: float32 scatter sums of raw values would cancel).
+    """
+    dev = interp - interp.mean(axis=1, keepdims=True)                   # (3,16,B)
+    cost = 0.0
+    for member in (_PARTITIONS == 0, _PARTITIONS == 1):
+        member = member.astype(jnp.float32)                             # (32,16)
+        count = jnp.maximum(member.sum(1), 1.0)[:, None]
+        first = [member @ dev[c] for c in range(3)]                     # (32,B) each
+        scatter = {(a, b): member @ (dev[a] * dev[b]) - first[a] * first[b] / count
+                   for a in range(3) for b in range(a, 3)}
+        axis = [jnp.ones_like(first[0]) for _ in range(3)]
+        for _ in range(3):   # power iteration for the largest eigenvalue
+            axis = [sum(scatter[min(a, b), max(a, b)] * axis[b] for b in range(3))
+                    for a in range(3)]
+            norm = jnp.sqrt(sum(v * v for v in axis)) + 1e-20
+            axis = [v / norm for v in axis]
+        along = sum(scatter[min(a, b), max(a, b)] * axis[a] * axis[b]
+                    for a in range(3) for b in range(3))
+        trace = scatter[0, 0] + scatter[1, 1] + scatter[2, 2]
+        cost = cost + jnp.maximum(trace - along, 0.0) + along / 49.0
+    return cost
 
 
 def _pick_anchored(palette, target, anchor):

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from jaxlm.bc import bc6h, blocks_to_image, image_to_blocks, log_error
+from jaxlm.bc import bc6h, bc6h_modes, blocks_to_image, image_to_blocks, log_error
 from jaxlm.bc.images import read_image
 from jaxlm.bc.mipped_dds import chain_bytes
 from jaxlm.bc.mips import mip_chain, pad_to_blocks
@@ -22,11 +22,17 @@ from jaxlm.contracts.dds import BC6H_SF16, BC6H_UF16
 from jaxlm.contracts.errors import JaxlmError
 from jaxlm.contracts.files import atomic_path, check_output
 
-# bc6h.encode options of each quality preset (benchmarks/bc6h.py measures them).
+ALL_MODES = tuple(range(1, 15))
+# bc6h_modes.encode options of each quality preset (benchmarks/bc6h.py measures them):
+# fast fits mode 11 once and every other mode without refits in each block's best-estimated
+# partition; default refines mode 11 (LS, polish, optax) and tries 2 partitions with one
+# refit round; best searches 8 partitions, refines longer.
 PRESETS = {
-    "fast": dict(iterations=1, polish_rounds=0, refine_steps=0),
-    "default": dict(),
-    "best": dict(iterations=3, polish_rounds=3, refine_steps=16),
+    "fast": dict(modes=ALL_MODES, partitions=1, rounds=0, iterations=1, polish_rounds=0,
+                 refine_steps=0),
+    "default": dict(modes=ALL_MODES, partitions=2, rounds=1),
+    "best": dict(modes=ALL_MODES, partitions=8, rounds=2, iterations=3, polish_rounds=3,
+                 refine_steps=16),
 }
 FORMATS = {"uf16": BC6H_UF16, "sf16": BC6H_SF16}
 
@@ -69,8 +75,8 @@ def encode_image(image: np.ndarray, *, quality: str = "default", mips: bool = Tr
     bc6h.warn_counts(stats, "encode")
     levels = mip_chain(clean) if mips else [clean]
     blocks = [image_to_blocks(pad_to_blocks(level)) for level in levels]
-    data = bc6h.encode(np.concatenate(blocks), signed=signed, progress=progress,
-                       **PRESETS[quality])
+    data = bc6h_modes.encode(np.concatenate(blocks), signed=signed, progress=progress,
+                             **PRESETS[quality])
     ends = np.cumsum([0] + [len(b) for b in blocks])
     payloads = [data[s:e].reshape(-1) for s, e in zip(ends[:-1], ends[1:])]
     height, width = image.shape[:2]

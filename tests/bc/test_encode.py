@@ -170,7 +170,7 @@ def test_dds_with_mips_reads_in_imagecodecs():
                                   bcdec_level(encoded.levels[0], 20, 24, False))
 
 
-def test_encode_bad_values_warned_and_signed():
+def test_encode_bad_values_warned():
     image = lighting_image(8, 8, seed=2)
     image[0, 0] = np.nan
     image[1, 1, 0] = np.inf
@@ -178,13 +178,17 @@ def test_encode_bad_values_warned_and_signed():
     with pytest.warns(RuntimeWarning, match="3 nan, 1 inf, 1 negative"):
         encoded = encode_image(image, quality="fast", mips=False)
     assert encoded.stats == {"nan": 3, "inf": 1, "over_max": 0, "negative": 1}
+    with pytest.raises(JaxlmError, match="quality"):
+        encode_image(image, quality="slowest")
+
+
+@pytest.mark.slow
+def test_encode_signed():
     signed = lighting_image(8, 8, seed=3) - 0.5
     enc = encode_image(signed, quality="fast", mips=False, format="sf16")
     assert enc.dxgi_format == BC6H_SF16 and enc.stats["negative"] == 0
     decoded = bcdec_level(enc.levels[0], 8, 8, True)
     assert (decoded < 0).any() and enc.rmsle < 0.05
-    with pytest.raises(JaxlmError, match="quality"):
-        encode_image(signed, quality="slowest")
 
 
 def test_encode_file_and_cli(tmp_path, capsys):

@@ -23,8 +23,12 @@ Layouts:
   values (the rule on every texel pair at the same position),
   a uniform block (all 16 texels within the rule of their mean) compared as its flat mean;
   then every baked texel is checked against its shared texel's mean and a block holding a
-  violating texel is split off on its own (repeated until none). The indirection holds one
-  entry per block (jaxlm.blocks.shared), 2 bits per texel instead of 32.
+  violating texel is split off on its own (repeated until none). Only the positions a
+  bilinear tap at the mesh's lightmap UVs can read count (jaxlm.blocks.shared.reachable_pixels):
+  a block with none (gutter between charts) stores nothing and points at another block, and
+  blocks whose readable positions are disjoint (chart edges) share one packed block
+  (overlay_bins). The indirection holds one entry per block (jaxlm.blocks.shared), 2 bits
+  per texel instead of 32.
 
 Never worse than identity (`fallback`, on by default): a layout that takes no fewer bytes
 than the identity layout with one config resident is checked against the identity layout's
@@ -200,12 +204,16 @@ def _blocks(merged: Merged, baked: Baked, layout, progress) -> Packing:
 # --------------------------------------------------------------------------- the blocks layout
 @dataclass
 class BlockSharing:
-    """Which original 4x4 block shares whose content: unique int64 (B,) block -> unique block
+    """Where each original 4x4 block's content lives: packed int64 (B,) block -> packed block
     (jaxlm.blocks.shared numbering); rows int64 (B, 16) the texel (or, at an empty pixel, the
-    nearest texel) at each position; block, position int64 (N,) of every texel; grid (bw, bh)."""
+    nearest texel) at each position; reach bool (B, 16) the positions a tap can read; live
+    bool (B,) blocks with any (the others point anywhere); block, position int64 (N,) of every
+    texel; grid (bw, bh)."""
 
-    unique: np.ndarray
+    packed: np.ndarray
     rows: np.ndarray
+    reach: np.ndarray
+    live: np.ndarray
     block: np.ndarray
     position: np.ndarray
     grid: tuple[int, int]
@@ -214,35 +222,80 @@ class BlockSharing:
 
 def share_blocks(baked: Baked, *, eps: float, abs_tol: float, seed: int,
                  progress: bool) -> tuple[Merged, BlockSharing]:
-    """The blocks layout's merge stage (module doc): the texels' Merged (group: the shared
+    """The blocks layout's merge stage (module doc): the texels' Merged (group: the packed
     texel of each texel, merged: their float64 means as float32, valid under the rule) and the
     sharing itself."""
     texels = baked.texels
     size = round_up4(baked.atlas_size)
     grid = (size[0] // 4, size[1] // 4)
     rows = shared.atlas_blocks(fill_index(baked.texel_xy, size)[..., None])[..., 0]      # (B, 16)
-    values = texels[rows]                                                                  # (B, 16, 30)
+    reachable = shared.reachable_pixels(baked.texel_xy, tapped_pixels(baked), baked.atlas_size, size)
+    reach = shared.atlas_blocks(reachable[..., None])[..., 0]                              # (B, 16)
+    live = reach.any(axis=1)
+    values = texels[rows[live]]                                                            # (L, 16, 30)
     means = values.mean(axis=1, dtype=np.float64)
     uniform = criterion.members_ok(values, means[:, None, :], eps, abs_tol).all(axis=1)
     keys = shared.collapse_uniform(values, means, uniform)
     del values
-    unique = jaxlm.merging.merge(keys, method=BLOCK_MERGE_METHOD, eps=eps, abs_tol=abs_tol, seed=seed,
-                                 progress=progress).group
+    live_unique = jaxlm.merging.merge(keys, method=BLOCK_MERGE_METHOD, eps=eps, abs_tol=abs_tol, seed=seed,
+                                      progress=progress).group
+    unique = np.full(len(rows), live_unique[0], np.int64)   # an unreachable block may point anywhere
+    unique[live] = live_unique
     block, position = shared.texel_blocks(baked.texel_xy, grid[0])
-    unique, split, group, texel_means = _split_violating(texels, unique, block, position, eps, abs_tol)
-    stats = {"blocks": len(rows), "unique_blocks": int(unique.max()) + 1, "uniform_blocks": int(uniform.sum()),
-             "split_blocks": split, "method": BLOCK_MERGE_METHOD}
-    stats["block_reduction"] = 1 - stats["unique_blocks"] / stats["blocks"]
-    merged = Merged(group, texel_means.astype(np.float32), eps, abs_tol, stats, source="the blocks merge")
-    return merged, BlockSharing(unique, rows, block, position, grid, stats)
+    unique, split = _split_violating(texels, unique, block, position, eps, abs_tol)
+    # Unique blocks whose reachable positions are disjoint share one packed block.
+    masks = np.zeros(int(unique.max()) + 1, np.int64)
+    np.bitwise_or.at(masks, unique[live], shared.position_masks(reach[live]))
+    packed = shared.overlay_bins(masks)[unique]
+    group = criterion.compact(shared.slot_ids(packed, block, position))
+    stats = {"blocks": len(rows), "unreachable_blocks": int((~live).sum()), "uniform_blocks": int(uniform.sum()),
+             "unique_blocks": len(masks), "split_blocks": split, "packed_blocks": int(packed.max()) + 1,
+             "method": BLOCK_MERGE_METHOD}
+    stats["block_reduction"] = 1 - stats["packed_blocks"] / stats["blocks"]
+    merged = Merged(group, criterion.group_means(texels, group).astype(np.float32), eps, abs_tol, stats,
+                    source="the blocks merge")
+    return merged, BlockSharing(packed, rows, reach, live, block, position, grid, stats)
+
+
+def uv_triangles(baked: Baked) -> np.ndarray | None:
+    """The mesh's lightmap UV triangles in baked-atlas pixels, float64 (F, 3, 2); None without
+    a mesh."""
+    if baked.mesh_faces is None or baked.mesh_uv is None or len(baked.mesh_faces) == 0:
+        return None
+    return np.asarray(baked.mesh_uv, np.float64)[baked.mesh_faces] * np.asarray(baked.atlas_size, np.float64)
+
+
+def tapped_pixels(baked: Baked) -> np.ndarray | None:
+    """bool (H, W): the baked-atlas pixels a bilinear tap reads when the mesh is sampled at its
+    lightmap UVs; None without a mesh. A UV p taps pixel q when |p − (q + 0.5)| < 1 in x and y,
+    so q is read when a UV triangle overlaps the 2x2 square around its centre: the bake's own
+    conservative raster rule (jaxlm.baker.raster, unit squares) on the triangles halved,
+    once per parity of q."""
+    from jaxlm.baker import raster
+
+    triangles = uv_triangles(baked)
+    if triangles is None:
+        return None
+    w, h = (int(s) for s in baked.atlas_size)
+    tapped = np.zeros((h + 1, w + 1), bool)
+    for ax in (0, 1):
+        for ay in (0, 1):
+            # q = 2k + a: the square [q − 0.5, q + 1.5] becomes the unit square of pixel k.
+            halved = (triangles + [0.5 - ax, 0.5 - ay]) / 2
+            size = (w // 2 + 1, h // 2 + 1)
+            pixels, _, _ = raster._covered(halved, raster._barycentric_planes(halved), np.arange(len(halved)),
+                                           size, True)
+            ky, kx = np.divmod(pixels, size[0])
+            tapped[2 * ky + ay, 2 * kx + ax] = True
+    return tapped[:h, :w]
 
 
 def _split_violating(texels: np.ndarray, unique: np.ndarray, block: np.ndarray, position: np.ndarray,
-                     eps: float, abs_tol: float) -> tuple[np.ndarray, int, np.ndarray, np.ndarray]:
-    """Make a block sharing valid texel by texel: (unique int64 (B,), blocks split off, texel
-    group int32 (N,), its float64 means (M, 30)). A texel's group is its shared slot; a block
-    holding a texel outside the rule of its slot's mean gets a unique block of its own, until
-    none is left (a block alone is always valid: one texel per slot)."""
+                     eps: float, abs_tol: float) -> tuple[np.ndarray, int]:
+    """Make a block sharing valid texel by texel: (unique int64 (B,), blocks split off). A
+    texel's group is its shared slot; a block holding a texel outside the rule of its slot's
+    mean gets a unique block of its own, until none is left (a block alone is always valid:
+    one texel per slot)."""
     unique = criterion.compact(unique).astype(np.int64)
     split = 0
     while True:
@@ -250,7 +303,7 @@ def _split_violating(texels: np.ndarray, unique: np.ndarray, block: np.ndarray, 
         means = criterion.group_means(texels, group)
         bad = np.unique(block[criterion.member_violations(texels, group, means, eps, abs_tol)])
         if not len(bad):
-            return unique, split, group, means
+            return unique, split
         split += len(bad)
         unique = unique.copy()
         unique[bad] = unique.max() + 1 + np.arange(len(bad))
@@ -258,23 +311,25 @@ def _split_violating(texels: np.ndarray, unique: np.ndarray, block: np.ndarray, 
 
 
 def block_packing(merged: Merged, baked: Baked, sharing: BlockSharing) -> Packing:
-    """The blocks layout's blocks stage: the unique blocks in the packed atlas (Z-order cells),
-    a slot no texel lands on holding the mean of its blocks' dilated values there, and the
-    per-block indirection."""
-    cells, grid, indirection = shared.packed_layout(sharing.unique, sharing.grid)
+    """The blocks layout's blocks stage: the packed blocks in the packed atlas (Z-order cells),
+    a slot no texel lands on holding the mean of the dilated values its blocks can read
+    there, and the per-block indirection."""
+    cells, grid, indirection = shared.packed_layout(sharing.packed, sharing.grid)
     n_slots = blocks.BLOCK * len(cells)
-    texel_slot = shared.slot_ids(sharing.unique, sharing.block, sharing.position)
+    texel_slot = shared.slot_ids(sharing.packed, sharing.block, sharing.position)
     slot_rows = np.full(n_slots, -1, np.int64)
     slot_rows[texel_slot] = merged.group
     empty = np.flatnonzero(slot_rows < 0)
+    values = merged.merged
     if len(empty):
-        every_slot = shared.slot_ids(sharing.unique, np.arange(len(sharing.rows))[:, None],
-                                     np.arange(blocks.BLOCK)[None, :]).ravel()
-        dilated = criterion.group_means(baked.texels[sharing.rows.ravel()], every_slot, n_slots)
-        slot_rows[empty] = len(merged.merged) + np.arange(len(empty))
-        values = np.concatenate([merged.merged, dilated[empty].astype(np.float32)])
-    else:
-        values = merged.merged
+        live = np.flatnonzero(sharing.live)
+        pair_slot = shared.slot_ids(sharing.packed, live[:, None], np.arange(blocks.BLOCK)[None, :])   # (L, 16)
+        reach = sharing.reach[live]
+        read = np.bincount(pair_slot[reach], minlength=n_slots) > 0
+        use = reach | ~read[pair_slot]          # where no block reads a slot, any value does
+        dilated = criterion.group_means(baked.texels[sharing.rows[live][use]], pair_slot[use], n_slots)
+        slot_rows[empty] = len(values) + np.arange(len(empty))
+        values = np.concatenate([values, dilated[empty].astype(np.float32)])
     source = shared.packed_source(slot_rows, cells, grid)
     return Packing(source, values, shared.slot_pixels_of(texel_slot, cells), (4 * grid[0], 4 * grid[1]),
                    indirection, dict(sharing.stats))

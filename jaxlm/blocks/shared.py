@@ -12,7 +12,9 @@ module only moves arrays.
 
 from __future__ import annotations
 
+import numba
 import numpy as np
+from scipy import ndimage
 
 from jaxlm.blocks.layout import atlas_image, block_cells
 from jaxlm.blocks.partition import BLOCK
@@ -71,3 +73,54 @@ def slot_pixels_of(slots: np.ndarray, cells: np.ndarray) -> np.ndarray:
     """int32 (P, 2): the packed pixel (x, y) of slots 16 u + t (int (P,))."""
     u, t = np.divmod(np.asarray(slots, np.int64), BLOCK)
     return (cells[u] * BLOCK_SIDE + np.stack([t % BLOCK_SIDE, t // BLOCK_SIDE], axis=1)).astype(np.int32)
+
+
+def reachable_pixels(texel_xy: np.ndarray, tapped: np.ndarray | None, atlas_size, size) -> np.ndarray:
+    """bool (H', W') over an atlas rounded up to size (W', H'): the pixels the runtime's
+    bilinear taps can read, tapped bool (H, W) (from the mesh's UV triangles), and every texel
+    and its 8 neighbours (a texel is read around its centre, and the taps clamp to the W x H
+    atlas). Without the mesh (tapped None) every pixel counts as reachable."""
+    width, height = (int(s) for s in size)
+    if tapped is None:
+        return np.ones((height, width), bool)
+    w, h = (int(s) for s in atlas_size)
+    texels = np.zeros((height, width), bool)
+    texels[texel_xy[:, 1], texel_xy[:, 0]] = True
+    reachable = ndimage.binary_dilation(texels, np.ones((3, 3), bool))
+    reachable[:h, :w] |= tapped
+    reachable[h:], reachable[:, w:] = False, False
+    return reachable
+
+
+def position_masks(reachable_blocks: np.ndarray) -> np.ndarray:
+    """int64 (B,): bit t set where position t of a block is reachable (bool (B, 16))."""
+    return (reachable_blocks.astype(np.int64) << np.arange(BLOCK, dtype=np.int64)).sum(axis=1)
+
+
+def overlay_bins(masks: np.ndarray, window: int = 4096) -> np.ndarray:
+    """Blocks whose reachable positions (masks int64 (U,), position_masks) are disjoint can
+    live in one packed block: each reads only its own positions. First fit by decreasing
+    number of positions, among the last `window` bins opened: bin int64 (U,), 0..bins-1."""
+    order = np.lexsort((np.arange(len(masks)), -np.array([bin(int(m)).count("1") for m in masks])))
+    return _first_fit(np.asarray(masks, np.int64)[order], order, window)
+
+
+@numba.njit(cache=True)
+def _first_fit(masks, order, window):
+    full = (1 << BLOCK) - 1
+    bins = np.zeros(len(masks), np.int64)
+    where = np.empty(len(masks), np.int64)
+    n_bins = 0
+    for i in range(len(masks)):
+        m = masks[i]
+        chosen = -1
+        for b in range(max(0, n_bins - window), n_bins):
+            if bins[b] != full and (bins[b] & m) == 0:
+                chosen = b
+                break
+        if chosen < 0:
+            chosen = n_bins
+            n_bins += 1
+        bins[chosen] |= m
+        where[order[i]] = chosen
+    return where

@@ -64,7 +64,7 @@ def test_blocks_layout_shares_uniform_blocks_keeps_the_rule_and_costs_two_bits_a
     baked = flat_and_noisy()
     merged, sharing = share_blocks(baked, eps=0.01, abs_tol=1e-3, seed=0, progress=False)
     assert sharing.stats["blocks"] == 32 and sharing.stats["uniform_blocks"] == 16
-    assert sharing.stats["unique_blocks"] == 17            # the flat half shares one block
+    assert sharing.stats["unique_blocks"] == sharing.stats["packed_blocks"] == 17   # the flat half shares one
     assert not criterion.validate(baked.texels, merged.group, 0.01, 1e-3, merged=merged.merged)
     packing = block_packing(merged, baked, sharing)
     assert packing.indirection.shape == (4, 8, 2)          # 4 bytes per 16 texels
@@ -83,9 +83,10 @@ def test_a_block_whose_texels_break_the_rule_against_the_shared_mean_is_split_of
     texels = np.concatenate([np.full((16, 30), v, np.float32) for v in (1.0, 1.0, 1.019)])
     block = np.repeat(np.arange(3), 16)
     position = np.tile(np.arange(16), 3)
-    unique, split, group, means = _split_violating(texels, np.zeros(3, np.int64), block, position, 0.01, 0.0)
+    unique, split = _split_violating(texels, np.zeros(3, np.int64), block, position, 0.01, 0.0)
     assert split == 1 and unique[0] == unique[1] != unique[2]
-    assert not criterion.validate(texels, group, 0.01, 0.0, merged=means.astype(np.float32))
+    group = criterion.compact(shared.slot_ids(unique, block, position))
+    assert not criterion.validate(texels, group, 0.01, 0.0)
 
 
 @pytest.mark.parametrize("size", [(30, 14), (32, 16)])
@@ -107,3 +108,45 @@ def test_blocks_output_verifies_and_a_tampered_block_indirection_is_found(size, 
     tampered[0, 0] = tampered[3, 7]
     write_indirection(tmp_path / "out" / "indirection.dds", tampered)
     assert any("sends" in p and "elsewhere than remap_xy" in p for p in verify(baked, tmp_path / "out"))
+
+
+def test_reachable_pixels_are_texels_with_their_neighbours_and_tapped_pixels():
+    tapped = np.zeros((10, 10), bool)
+    tapped[7, 2] = True
+    reach = shared.reachable_pixels(np.array([[5, 1], [9, 9]]), tapped, (10, 10), (12, 12))
+    assert reach.shape == (12, 12) and reach.sum() == 9 + 4 + 1
+    assert reach[0:3, 4:7].all() and reach[8:10, 8:10].all() and reach[7, 2] and not reach[10:].any()
+    assert shared.reachable_pixels(np.array([[0, 0]]), None, (10, 10), (12, 12)).all()
+
+
+def test_blocks_reading_disjoint_positions_share_a_packed_block():
+    """Masks: a full block, two halves (rows 0-1 and 2-3) and a quarter inside the first half:
+    the halves share one bin, the quarter needs another (first fit, largest first)."""
+    full, top, bottom, corner = 0xFFFF, 0x00FF, 0xFF00, 0x0033
+    bins = shared.overlay_bins(np.array([corner, top, full, bottom]))
+    assert len(set(bins)) == 3 and bins[1] == bins[3] != bins[2] and bins[0] not in (bins[1], bins[2])
+
+
+def test_tapped_pixels_are_the_runtime_taps_of_points_inside_the_uv_triangles():
+    """A triangle's lightmap UVs: every pixel the bilinear taps of points sampled inside it
+    read is tapped, and every tapped pixel lies within one pixel of the triangle."""
+    from jaxlm.pipeline import tapped_pixels
+    from jaxlm.rendering.taps import filter_taps
+
+    uv = np.array([[0.21, 0.13], [0.64, 0.30], [0.33, 0.71]], np.float32)
+    baked = Baked.from_arrays({"texels": np.ones((1, 30), np.float32), "texel_xy": np.array([[4, 4]], np.int32),
+                               "atlas_size": np.array([16, 12], np.int32), "mesh_uv": uv,
+                               "mesh_faces": np.array([[0, 1, 2]], np.int32),
+                               "mesh_vertices": np.zeros((3, 3), np.float32),
+                               "mesh_albedo": np.ones((1, 3), np.float32)})
+    tapped = tapped_pixels(baked)
+    rng = np.random.default_rng(6)
+    a, b = rng.random((2, 20000, 1))
+    a, b = np.where(a + b > 1, 1 - a, a), np.where(a + b > 1, 1 - b, b)
+    points = (uv[0] + a * (uv[1] - uv[0]) + b * (uv[2] - uv[0])).astype(np.float32)
+    x, y, _ = filter_taps(points, (16, 12), (16, 12))
+    assert tapped[y, x].all()
+    ty, tx = np.nonzero(tapped)
+    corners = uv * [16, 12]
+    assert (tx >= np.floor(corners[:, 0].min()) - 1).all() and (tx <= np.ceil(corners[:, 0].max()) + 1).all()
+    assert tapped.sum() < tapped.size

@@ -10,7 +10,7 @@ from jaxlm.contracts.arrays import fill_index
 from jaxlm.contracts.baked import Baked
 from jaxlm.contracts.channels import CHANNELS, CONFIGS, MAPS, TEXTURES
 from jaxlm.contracts.dds import R16G16_UINT, STORED_AS, dds_bytes, indirection_bytes, payload_bytes
-from jaxlm.contracts.optimized import IDENTITY, Optimized
+from jaxlm.contracts.optimized import BLOCKS, IDENTITY, Optimized
 from jaxlm.exporting.glb import GlbBuilder
 
 EXTENSION = "JAXLM_lightmap"
@@ -51,6 +51,13 @@ def residency_bytes(optimized: Optimized) -> dict[str, int]:
     return {"both": maps + ind, "one": maps // len(CONFIGS) + ind}
 
 
+def sampling_function(optimized: Optimized) -> str:
+    """The lightmap.glsl function that samples this output's layout."""
+    if optimized.indirection is None:
+        return "jaxlmSampleIdentity"
+    return "jaxlmSampleBlocks" if optimized.layout == BLOCKS else "jaxlmSampleIndirect"
+
+
 def add_layout(builder: GlbBuilder, optimized: Optimized, role: str, samplers: dict[int, int]) -> dict:
     """The ten maps (and the indirection) of one output as textures: its JAXLM_lightmap
     layout entry. role: "shipped" (the OUT exported) or "identity" (the comparison)."""
@@ -65,7 +72,7 @@ def add_layout(builder: GlbBuilder, optimized: Optimized, role: str, samplers: d
     entry = {"role": role, "layout": optimized.layout or "unknown", "size": [int(s) for s in optimized.atlas_size],
              "indirection": None, "maps": maps,
              "directionDecode": {c: direction_decode(optimized, c) for c in CONFIGS},
-             "sampling": "jaxlmSampleIndirect" if packed else "jaxlmSampleIdentity",
+             "sampling": sampling_function(optimized),
              "bytes": residency_bytes(optimized)}
     if packed:
         entry["indirection"] = add_dds_texture(builder, indirection_bytes(optimized.indirection),

@@ -1,6 +1,7 @@
 """The viewer tests' scenes: real bakes (the Cornell box and tests/viewer/data/yard.json, a
 floor, two boxes, a sun for hq, a point light for lq and a sky), each optimized as a packed
-layout (no identity fallback, so the indirection path runs) and as the identity layout."""
+layout (no identity fallback, so the indirection path runs) and as the identity layout; the
+Cornell box also as the blocks layout."""
 
 from __future__ import annotations
 
@@ -17,7 +18,7 @@ YARD = Path(__file__).parent / "data" / "yard.json"
 
 @dataclass(frozen=True)
 class Level:
-    """A baked level on disk with its packed and identity OUT folders."""
+    """A baked level on disk with its packed ("optimized") and identity OUT folders."""
 
     baked_path: Path
     packed_dir: Path
@@ -51,3 +52,13 @@ def yard_level(tmp_path_factory) -> Level:
     from jaxlm.baker.bake import bake
 
     return make_level(tmp_path_factory.mktemp("yard"), bake(str(YARD)))
+
+
+@pytest.fixture(scope="session")
+def cornell_blocks(cornell_level) -> Optimized:
+    """The Cornell level as `--layout blocks` (no identity fallback)."""
+    from jaxlm.pipeline import optimize
+
+    blocks = optimize(Baked.load(cornell_level.baked_path), layout="blocks", progress=False, fallback=False)
+    assert blocks.indirection is not None
+    return blocks

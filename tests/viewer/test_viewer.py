@@ -190,3 +190,19 @@ def test_an_identity_out_is_both_the_optimized_and_the_identity_view(chromium, y
             assert mean <= MEAN_LIMIT and far_off <= FAR_OFF_LIMIT, (name, mean, far_off)
             assert "layout identity, which OUT ships" in page.text("readout")
         check_every_view_draws(page, baked, size)
+
+
+@pytest.mark.slow
+def test_the_blocks_layout_matches_render(chromium, cornell_level, cornell_blocks, tmp_path):
+    """OUT of `--layout blocks`: jaxlmSampleBlocks through the per-block indirection."""
+    baked, _, identity = cornell_level.load()
+    blocks = cornell_blocks
+    assert blocks.layout == "blocks"
+    size = (96, 96)
+    view(baked, blocks, tmp_path / "v", identity=identity, size=size)
+    for page in open_viewer(chromium, tmp_path / "v"):
+        results = check_matches_render(page, baked, blocks, identity, size)
+        print("cornell blocks", {f"{v}/{c}": f"mean {m:.3f}/255, {f:.3%} > 8/255" for (v, c), (m, f) in results.items()})
+        page.shown("optimized", "hq")
+        assert "layout blocks, which OUT ships" in page.text("readout")
+        assert page.problems() == []

@@ -12,7 +12,9 @@ const META = JSON.parse(document.getElementById("jaxlm-meta").textContent);
 const LIGHTMAP_GLSL = document.getElementById("jaxlm-lightmap-glsl").textContent;
 const GL_BPTC = { 95: 0x8E8F, 96: 0x8E8E, 98: 0x8E8C };   // DXGI format -> BPTC internal format
 const DXGI_R16G16_UINT = 35, DDS_HEADER_BYTES = 148;
-const KIND_INDIRECT = 0, KIND_IDENTITY = 1;
+// How a layout is sampled: JAXLM_lightmap's "sampling", the lightmap.glsl function.
+const KINDS = { jaxlmSampleIndirect: 0, jaxlmSampleIdentity: 1, jaxlmSampleBlocks: 2 };
+const KIND_INDIRECT = KINDS.jaxlmSampleIndirect, KIND_IDENTITY = KINDS.jaxlmSampleIdentity;
 
 // ------------------------------------------------------------------------------- files
 function loadScript(src) {
@@ -133,7 +135,7 @@ function layoutTextures(gl, glb, entry, atlasSize, fallback) {
   }
   // The decoded halves hold values, not stored x*0.5+0.5: no direction decode then.
   const dirDecode = fallback ? { hq: [1, 0], lq: [1, 0] } : entry.directionDecode;
-  return { kind: packed ? KIND_INDIRECT : KIND_IDENTITY, maps, dirDecode,
+  return { kind: KINDS[entry.sampling], maps, dirDecode,
            indirection: packed ? ddsTexture(gl, dds(entry.indirection), gl.NEAREST) : null,
            uvScale: [atlasSize[0] / entry.size[0], atlasSize[1] / entry.size[1]], bytes: entry.bytes, entry };
 }
@@ -171,7 +173,8 @@ void main() {
 }`;
 
 // Two sample sets, a and b (the difference view draws |a - b|); each is a packed layout
-// (jaxlmSampleIndirect) or the identity layout (jaxlmSampleIdentity) of the shipped GLSL.
+// (jaxlmSampleIndirect), the blocks layout (jaxlmSampleBlocks) or the identity layout
+// (jaxlmSampleIdentity) of the shipped GLSL.
 function sampleSet(p) {
   return `
 uniform int ${p}Kind;
@@ -180,8 +183,10 @@ uniform sampler2D ${p}Dir, ${p}Dom, ${p}B0, ${p}B1, ${p}B2;
 uniform vec2 ${p}UvScale, ${p}DirDecode;
 vec3 ${p}Lighting(vec2 uv) {
     JaxlmLightmap l;
-    if (${p}Kind == ${KIND_INDIRECT})
+    if (${p}Kind == ${KINDS.jaxlmSampleIndirect})
         l = jaxlmSampleIndirect(uv, ${p}Indirection, ${p}Dir, ${p}Dom, ${p}B0, ${p}B1, ${p}B2, ${p}DirDecode.x, ${p}DirDecode.y);
+    else if (${p}Kind == ${KINDS.jaxlmSampleBlocks})
+        l = jaxlmSampleBlocks(uv, atlasSize, ${p}Indirection, ${p}Dir, ${p}Dom, ${p}B0, ${p}B1, ${p}B2, ${p}DirDecode.x, ${p}DirDecode.y);
     else
         l = jaxlmSampleIdentity(uv, ${p}UvScale, ${p}Dir, ${p}Dom, ${p}B0, ${p}B1, ${p}B2, ${p}DirDecode.x, ${p}DirDecode.y);
     return jaxlmShade(l, vec3(0.0, 0.0, 1.0));   // no normal map: the RNM weights are 1/3
@@ -196,6 +201,7 @@ precision highp usampler2D;
 // ---- jaxlm/runtime/lightmap.glsl, as shipped
 ${LIGHTMAP_GLSL}
 // ---- the viewer's wrapper
+uniform ivec2 atlasSize;      // the baked (original) atlas, W x H
 ${sampleSet("a")}
 ${sampleSet("b")}
 in vec2 vUv;
@@ -415,6 +421,7 @@ class Viewer {
     const difference = this.view === "difference";
     this.bindSet("a", this.layouts[difference ? "optimized" : this.view], 0);
     this.bindSet("b", difference ? this.layouts.float : null, 6);
+    gl.uniform2iv(gl.getUniformLocation(this.program, "atlasSize"), this.extension.atlasSize);
     gl.uniform1i(gl.getUniformLocation(this.program, "difference"), difference ? 1 : 0);
     gl.uniform1f(gl.getUniformLocation(this.program, "exposure"), META.exposure[this.config]);
     gl.uniform1f(gl.getUniformLocation(this.program, "differenceGain"), META.differenceGain);

@@ -423,7 +423,33 @@ def direction_table(baked, seed):
     print("(first run of each format includes JIT compilation in s/Mtexel)")
 
 
-SECTIONS = ("compare", "speed", "refine", "two-region", "direction")
+def reference_table(baked, side, n_blocks, grid, radius, seed):
+    """The best preset against a far wider search on sampled blocks of the compare data."""
+    rng = np.random.default_rng(seed)
+    pools = []
+    for title, textures in compare_textures(baked, side, seed).items():
+        pool = np.concatenate([bc.image_to_blocks(image) for _, image, _ in textures])
+        pool = pool[pool.max(axis=(1, 2)) > 0]
+        pools.append((title.split(":")[0], pool[rng.choice(len(pool), n_blocks, replace=False)]))
+    wide = dict(modes=tuple(range(1, 15)), partitions=32, rounds=4, refits=3, iterations=4,
+                polish_rounds=4, refine_steps=64)
+    print(f"\n## 'best' against a wider search on {n_blocks} sampled blocks per data set")
+    print("reference per block: the lower of (every mode, all 32 partitions, 4 refit rounds, "
+          f"optax 64) and the exhaustive mode-11 search ({grid}^6 grid + descent ±{radius})")
+    print(f"{'data':12s} {'best RMSLE':>11s} {'ref RMSLE':>10s} {'above ref':>10s} "
+          f"{'blocks worse':>13s}")
+    for name, blocks in pools:
+        best = bc6h_modes.encode(blocks, **PRESETS["best"])
+        err_best = block_sq_error(best, blocks)
+        err_wide = block_sq_error(bc6h_modes.encode(blocks, **wide), blocks)
+        err_11 = exhaustive_reference(blocks, [], grid, radius)
+        ref = np.minimum(np.minimum(err_wide, err_11), err_best)
+        r_best, r_ref = (np.sqrt(e.sum() / blocks.size) for e in (err_best, ref))
+        print(f"{name:12s} {r_best:11.5f} {r_ref:10.5f} {100 * (r_best / r_ref - 1):9.2f}% "
+              f"{100 * np.mean(err_best > ref * (1 + 1e-6)):12.1f}%")
+
+
+SECTIONS = ("compare", "reference", "speed", "refine", "two-region", "direction")
 
 
 def main() -> None:
@@ -441,6 +467,8 @@ def main() -> None:
                         help="jaxlm presets to compare (default: all)")
     parser.add_argument("--profiles", nargs="+", default=ISPC_PROFILES, choices=ISPC_PROFILES,
                         help="ISPC profiles to compare (default: all)")
+    parser.add_argument("--reference-blocks", type=int, default=256,
+                        help="sampled blocks per data set of the reference section")
     parser.add_argument("--speed-blocks", type=int, default=TEXTURE_BLOCKS,
                         help="blocks for the speed table (default: one 12 M-texel texture)")
     parser.add_argument("--blocks", type=int, default=16384, help="blocks for the refinement table")
@@ -459,6 +487,9 @@ def main() -> None:
     baked = Baked.load(path) if path else None
     if "compare" in args.sections:
         compare_table(baked, args.side, args.presets, args.profiles, args.seed)
+    if "reference" in args.sections:
+        reference_table(baked, args.side, args.reference_blocks, args.grid, args.radius,
+                        args.seed)
     if "speed" in args.sections:
         speed_table(baked, args.speed_blocks, args.repeats, args.seed)
     if "refine" in args.sections:

@@ -220,19 +220,43 @@ def _quantize_two_region(table, ends, signed):
     return jnp.concatenate([q[:1], jnp.where(table["transformed"], rest, q[1:])])
 
 
-def two_region(best, partitions, table, target, interp, tangent, signed, metric, iterations):
+def _refit_two_region(q, index, bits, member1, target, interp, tangent, signed, metric):
+    """Continuous endpoints (4,3,B) refitted by weighted LS to the indices (16,B) chosen for
+    quantized endpoints q (4,3,B) of `bits` bits, per subset."""
+    ends = []
+    for s in (0, 1):
+        member = (member1 if s else ~member1).astype(jnp.float32)
+        weight = bc6h._secant_weights(q[2 * s], q[2 * s + 1], index, target, interp, tangent,
+                                      signed, metric, bits, _W3) * member
+        e0 = bc6h._unquantize(q[2 * s], signed, bits).astype(jnp.float32)
+        e1 = bc6h._unquantize(q[2 * s + 1], signed, bits).astype(jnp.float32)
+        ends += list(bc6h._least_squares(interp, weight, _W3[index] / 64.0, e0, e1))
+    return jnp.stack(ends)
+
+
+def two_region(best, partitions, table, target, interp, tangent, signed, metric, iterations,
+               refits):
     """`best` (candidate tuple) improved by the modes of `table` (mode_table of modes from
-    1-10) in each block's partitions int32 (K,B): lax.scans over the partitions and modes."""
+    1-10) in each block's partitions int32 (K,B): lax.scans over the partitions and modes.
+    Each partition's fit takes `iterations` LS rounds at full precision; each mode's
+    quantized endpoints then take `refits` rounds of LS refit to their indices."""
 
     def per_partition(carry, partition):
         cont, member1, anchor = _fit_partition(partition, target, interp, tangent, signed,
                                                metric, iterations)
 
         def per_mode(inner, row):
-            q = _quantize_two_region(row, cont, signed)
-            index, err = _two_region_score(q, row["bits"], member1, anchor, target, signed,
-                                           metric)
-            cand = (err, jnp.full(err.shape, row["number"], jnp.int32), q, partition, index)
+            def scored(ends):
+                q = _quantize_two_region(row, ends, signed)
+                index, err = _two_region_score(q, row["bits"], member1, anchor, target,
+                                               signed, metric)
+                return err, jnp.full(err.shape, row["number"], jnp.int32), q, partition, index
+
+            cand = scored(cont)
+            for _ in range(refits):
+                cand = keep_better(cand, scored(_refit_two_region(
+                    cand[2], cand[4], row["bits"], member1, target, interp, tangent, signed,
+                    metric)))
             return keep_better(inner, cand), None
 
         return jax.lax.scan(per_mode, carry, table)[0], None
@@ -276,9 +300,9 @@ def pack(mode_of_block: np.ndarray, ends: np.ndarray, partition: np.ndarray,
 # ---------------------------------------------------------------- the encoder
 
 @partial(jax.jit, static_argnames=("signed", "metric", "modes", "partitions", "rounds",
-                                   "iterations", "polish_rounds", "refine_steps",
+                                   "refits", "iterations", "polish_rounds", "refine_steps",
                                    "learning_rate"))
-def _encode_chunk(x, *, signed, metric, modes, partitions, rounds, **mode11):
+def _encode_chunk(x, *, signed, metric, modes, partitions, rounds, refits, **mode11):
     """Sanitized blocks float32 (3,16,B) → the best candidate of `modes` per block: err (B,),
     mode (B,), endpoints (4,3,B), partition (B,), index (16,B)."""
     (target, interp, tangent), (q0, q1, index, err) = bc6h.mode11_fit(
@@ -297,7 +321,7 @@ def _encode_chunk(x, *, signed, metric, modes, partitions, rounds, **mode11):
     two = tuple(n for n in modes if n in TWO_REGION_MODES)
     if two and partitions:
         best = two_region(best, best_partitions(interp, partitions), mode_table(two), target, interp,
-                          tangent, signed, metric, rounds + 1)
+                          tangent, signed, metric, rounds + 1, refits)
     return best
 
 
@@ -307,7 +331,7 @@ def _pack_chunk(err, mode_of_block, ends, partition, index) -> np.ndarray:
                 np.asarray(partition), np.asarray(index).T)
 
 
-def encode(blocks, *, modes=(11,), partitions: int = 4, rounds: int = 1,
+def encode(blocks, *, modes=(11,), partitions: int = 4, rounds: int = 1, refits: int = 0,
            signed: bool = False, metric: str = "log", iterations: int = 2,
            polish_rounds: int = 2, refine_steps: int = 4, learning_rate: float = 256.0,
            chunk: int = 16384, progress: bool = False) -> np.ndarray:
@@ -315,7 +339,9 @@ def encode(blocks, *, modes=(11,), partitions: int = 4, rounds: int = 1,
 
     Mode 11 is always fitted first (bc6h.encode's options: iterations ... learning_rate);
     modes 12-14 start from its endpoints and take `rounds` of LS refit and polish; modes
-    1-10 try each block's `partitions` best-estimated partitions. The mode-11 result counts
+    1-10 try each block's `partitions` best-estimated partitions (rounds + 1 LS rounds each
+    at full precision, then `refits` LS refits of each mode's quantized endpoints to their
+    indices: about 2.5x the two-region time for 0.5% lower RMSLE). The mode-11 result counts
     only if 11 is in `modes`. Returns uint8 (B,16); the same input and options give the same
     bytes.
     """
@@ -331,7 +357,7 @@ def encode(blocks, *, modes=(11,), partitions: int = 4, rounds: int = 1,
     if metric not in bc6h.METRICS:
         raise JaxlmError(f"BC6H encode: metric must be one of {bc6h.METRICS}, got {metric!r}")
     options = dict(signed=signed, metric=metric, modes=modes, partitions=partitions,
-                   rounds=rounds, iterations=iterations, polish_rounds=polish_rounds,
+                   rounds=rounds, refits=refits, iterations=iterations, polish_rounds=polish_rounds,
                    refine_steps=refine_steps, learning_rate=learning_rate)
     return bc6h.encode_chunks(blocks, signed, lambda part: _encode_chunk(part, **options),
                               _pack_chunk, chunk, progress)

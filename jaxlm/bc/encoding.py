@@ -26,13 +26,14 @@ ALL_MODES = tuple(range(1, 15))
 # bc6h_modes.encode options of each quality preset (benchmarks/bc6h.py measures them):
 # fast fits mode 11 once and every other mode without refits in each block's best-estimated
 # partition; default refines mode 11 (LS, polish, optax) and tries 2 partitions with one
-# refit round; best searches 8 partitions, refines longer.
+# refit round; best searches 8 partitions, refits each mode's quantized endpoints, refines
+# mode 11 longer.
 PRESETS = {
     "fast": dict(modes=ALL_MODES, partitions=1, rounds=0, iterations=1, polish_rounds=0,
                  refine_steps=0),
     "default": dict(modes=ALL_MODES, partitions=2, rounds=1),
-    "best": dict(modes=ALL_MODES, partitions=8, rounds=2, iterations=3, polish_rounds=3,
-                 refine_steps=16),
+    "best": dict(modes=ALL_MODES, partitions=8, rounds=2, refits=1, iterations=3,
+                 polish_rounds=3, refine_steps=16),
 }
 FORMATS = {"uf16": BC6H_UF16, "sf16": BC6H_SF16}
 

@@ -43,7 +43,7 @@ def one_mode(x, table, *, signed, metric, two):
     if two:
         partitions = bc6h_modes.best_partitions(interp, 2)
         return bc6h_modes.two_region(inf, partitions, table, target, interp, tangent, signed,
-                                     metric, 2)
+                                     metric, 2, 1)
     e0 = bc6h._unquantize(q0, signed).astype(jnp.float32)
     e1 = bc6h._unquantize(q1, signed).astype(jnp.float32)
     return bc6h_modes.single_region(inf, table, e0, e1, target, interp, tangent, signed,

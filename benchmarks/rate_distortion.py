@@ -30,7 +30,9 @@ Data sets (--sets, default all):
 - monastery_gi: a crop of the level (benchmarks.bake_noise.monastery_crop: 10 m square, sun +
   sky, one bounce, 64 spp, denoised) at --gi² (default 256), reference at REFERENCE_SAMPLES spp.
 Bakes are cached in bench_data()/rate_distortion/ (--fresh rebakes); the rows and plots go to
---out (default that folder): <set>.json, <set>.png.
+--out (default that folder): <set>.json, <set>.png (notebooks/accuracy_vs_time.ipynb plots the
+JSON rows at full size). The measuring is jaxlm.studies (fronts.rate_distortion_point,
+view_error.runtime_lighting / render_error).
 
   flock /tmp/jaxlm-heavy.lock python -m benchmarks.rate_distortion [--sets cornell monastery_gi]
 """
@@ -48,18 +50,17 @@ import numpy as np
 
 from jaxlm.contracts.baked import Baked
 from jaxlm.contracts.errors import JaxlmError
-from jaxlm.pipeline import optimize
-from jaxlm.rendering import BASIS_MAPS, Camera, hit_lighting, sample_baked, sample_optimized, trace_view
+from jaxlm.rendering import Camera
 from jaxlm.rendering.camera import auto_camera
-from jaxlm.rendering.shading import luminance
+from jaxlm.studies.fronts import (RESIDENCY, baseline_at, budget_verdicts, plot_rate_distortion,
+                                  rate_distortion_point)
+from jaxlm.studies.view_error import runtime_lighting
 
 SIDES = (0.5, 0.6, 0.7, 0.8, 0.9)
 EPS = (0.005, 0.01, 0.02, 0.04)
 SIZE = (256, 256)
 REFERENCE_SAMPLES = 1024
-GOAL = 0.7            # best layout / reduced-resolution identity, render error, same bytes
-OFF = np.log2(1.02)   # "more than 2 % off" in log2 luminance
-RESIDENCY = (("total_both", "hq and lq resident"), ("total_one", "one config resident"))
+GOAL = 0.7   # best layout / reduced-resolution identity, render error, same bytes
 CORNELL_CAMERAS = (Camera(eye=(0.0, 0.0, 3.9), target=(0.0, 0.0, 0.0), fov_deg=39.3077),
                    Camera(eye=(0.7, 0.5, 2.2), target=(-0.2, -0.3, -0.6), fov_deg=50.0),
                    Camera(eye=(-0.6, -0.5, 1.6), target=(0.3, 0.4, -1.0), fov_deg=55.0))
@@ -153,44 +154,11 @@ def cached_bake(data: DataSet, resolution: int, samples: int, cache: Path, fresh
 
 
 # ----------------------------------------------------------------------------- measuring
-def view_lighting(baked: Baked, camera: Camera, optimized=None) -> tuple[np.ndarray, np.ndarray]:
-    """(hit bool (H, W), hq lighting float32 (H, W, 3), 0 off the hits) of `baked`, or of its
-    output `optimized`, sampled bilinearly as the runtime does."""
-    view = trace_view(baked, camera, SIZE)
-    uv = view.uv[view.hit]
-    b = (sample_baked(baked, uv, "hq", BASIS_MAPS) if optimized is None
-         else sample_optimized(optimized, baked, uv, "hq", BASIS_MAPS))
-    lit = np.zeros(view.hit.shape + (3,), np.float32)
-    lit[view.hit] = hit_lighting(view, baked, b, "hq")
-    return view.hit, lit
-
-
-def render_error(reference: list, candidate: list) -> tuple[float, float]:
-    """(mean |Δ log2 luminance|, share of pixels > 2 % off) over all cameras' common hits;
-    reference, candidate: view_lighting results per camera. Luminance floors at 1e-3 of the
-    reference's mean, so black stays comparable."""
-    diffs = []
-    for (hit_r, lit_r), (hit_c, lit_c) in zip(reference, candidate):
-        both = hit_r & hit_c
-        lum_r, lum_c = luminance(lit_r[both].astype(np.float64)), luminance(lit_c[both].astype(np.float64))
-        floor = 1e-3 * max(lum_r.mean(), 1e-12)
-        diffs.append(np.abs(np.log2(np.maximum(lum_c, 0) + floor) - np.log2(lum_r + floor)))
-    d = np.concatenate(diffs)
-    return float(d.mean()), float((d > OFF).mean())
-
-
 def point(name: str, baked: Baked, reference: list, cameras, **options) -> dict:
-    """One row: optimize `baked` with `options` (fallback off), its bytes and errors."""
-    start = time.perf_counter()
-    out = optimize(baked, progress=False, fallback=False, **options)
-    b = out.report["bytes"]
-    mean_log, share = render_error(reference, [view_lighting(baked, c, out) for c in cameras])
-    row = {"point": name, "layout": out.report["layout"], "texels": len(baked), "total_both": b["total_both"],
-           "total_one": b["total_one"], "indirection": b["indirection"],
-           "texel_rmsle": out.report["mean_rmsle_lighting"], "render_dlog2": mean_log, "render_off2": share,
-           "seconds": time.perf_counter() - start}
-    print(f"  {name}: {row['total_one']:,} bytes one config, render {mean_log:.5f} ({row['seconds']:.0f} s)",
-          flush=True)
+    """One row (jaxlm.studies.fronts.rate_distortion_point), said as it lands."""
+    row = rate_distortion_point(name, baked, reference, cameras, SIZE, **options)
+    print(f"  {name}: {row['total_one']:,} bytes one config, render {row['render_dlog2']:.5f} "
+          f"({row['seconds']:.0f} s)", flush=True)
     return row
 
 
@@ -200,7 +168,7 @@ def run(data: DataSet, cache: Path, fresh: bool) -> list:
     reference_bake = (full if data.reference_samples is None
                       else cached_bake(data, data.resolution, data.reference_samples, cache, fresh))
     cameras = data.cameras(full)
-    reference = [view_lighting(reference_bake, c) for c in cameras]
+    reference = [runtime_lighting(reference_bake, c, SIZE) for c in cameras]
     rows = [point("identity full", full, reference, cameras, layout="identity")]
     for side in SIDES:
         try:
@@ -218,28 +186,6 @@ def run(data: DataSet, cache: Path, fresh: bool) -> list:
 # ----------------------------------------------------------------------------- verdicts
 def is_identity(row: dict) -> bool:
     return row["layout"] == "identity"
-
-
-def baseline_at(rows: list, key: str, nbytes: float) -> float | None:
-    """Render error of the identity curve (reduced and full) at `nbytes` of residency `key`,
-    linear in log bytes; None outside its range."""
-    curve = sorted((r[key], r["render_dlog2"]) for r in rows if is_identity(r))
-    xs, ys = np.log([c[0] for c in curve]), [c[1] for c in curve]
-    if not xs[0] <= np.log(nbytes) <= xs[-1]:
-        return None
-    return float(np.interp(np.log(nbytes), xs, ys))
-
-
-def budget_verdicts(rows: list, key: str) -> list[dict]:
-    """Per identity point (its bytes the budget): the best jaxlm point within the budget and
-    its render error against that identity bake's: {budget, identity, best, ratio}."""
-    verdicts = []
-    for base in sorted((r for r in rows if is_identity(r)), key=lambda r: r[key]):
-        fits = [r for r in rows if not is_identity(r) and r[key] <= base[key]]
-        best = min(fits, key=lambda r: r["render_dlog2"], default=None)
-        verdicts.append({"budget": base[key], "identity": base, "best": best,
-                         "ratio": None if best is None else best["render_dlog2"] / base["render_dlog2"]})
-    return verdicts
 
 
 def verdict_lines(name: str, rows: list) -> list[str]:
@@ -296,36 +242,18 @@ def table(rows: list) -> str:
     return "\n".join(lines)
 
 
-def plot(name: str, rows: list, path: Path | None = None, axes=None):
-    """Render error against resident bytes, one panel per residency case, a line per layout
-    (identity: its reduced-resolution curve). Writes a PNG to `path` when given; returns the
-    figure (or draws into `axes`, two matplotlib Axes)."""
+def plot(name: str, rows: list, path: Path) -> None:
+    """The data set's plot (jaxlm.studies.fronts.plot_rate_distortion) as a PNG."""
     import matplotlib
 
-    if axes is None:
-        matplotlib.use("Agg")
+    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig = None
-    if axes is None:
-        fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
-    for ax, (key, label) in zip(axes, RESIDENCY):
-        for layout, style in (("identity", "o-"), ("optimized", "s--"), ("blocks", "^-.")):
-            mine = sorted((r for r in rows if r["layout"] == layout), key=lambda r: r[key])
-            if mine:
-                ax.plot([r[key] for r in mine], [r["render_dlog2"] for r in mine], style,
-                        label="identity, baked at 0.5-1.0 of the side" if layout == "identity" else layout)
-        ax.set_xscale("log")
-        ax.set_xlabel(f"resident bytes, {label}")
-        ax.set_ylabel("render error, mean |Δ log2 luminance|")
-        ax.set_title(f"{name}: {label}")
-        ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=8)
-    if fig is not None:
-        fig.tight_layout()
-        if path is not None:
-            fig.savefig(path, dpi=110)
-    return fig
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    plot_rate_distortion(name, rows, axes)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
 
 
 def main() -> None:

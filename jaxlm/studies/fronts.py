@@ -118,3 +118,66 @@ def pareto(points: list[Point], higher_is_better: bool) -> list[Point]:
             front.append(p)
             best = p.value
     return front
+
+
+# ----------------------------------------------------------------------------- bytes against error
+RESIDENCY = (("total_both", "hq and lq resident"), ("total_one", "one config resident"))
+
+
+def rate_distortion_point(name: str, baked: Baked, reference: list, cameras, size: tuple[int, int],
+                          **options) -> dict:
+    """One rate–distortion row: `jaxlm.optimize(baked, **options)` with the fallback off (the
+    layout itself), its resident bytes (report.json's totals, payload + indirection), its texel
+    RMSLE (mean over the eight lighting maps, against `baked`) and its render error against
+    `reference` (view_error.runtime_lighting per camera) from the same cameras."""
+    from jaxlm.pipeline import optimize
+    from jaxlm.studies.view_error import render_error, runtime_lighting
+
+    start = time.perf_counter()
+    out = optimize(baked, progress=False, fallback=False, **options)
+    b = out.report["bytes"]
+    mean_log, share = render_error(reference, [runtime_lighting(baked, c, size, out) for c in cameras])
+    return {"point": name, "layout": out.report["layout"], "texels": len(baked), "total_both": b["total_both"],
+            "total_one": b["total_one"], "indirection": b["indirection"],
+            "texel_rmsle": out.report["mean_rmsle_lighting"], "render_dlog2": mean_log, "render_off2": share,
+            "seconds": time.perf_counter() - start}
+
+
+def baseline_at(rows: list, key: str, nbytes: float) -> float | None:
+    """Render error of the identity curve (rows of layout identity: full and reduced
+    resolution) at `nbytes` of residency `key`, linear in log bytes; None outside its range."""
+    curve = sorted((r[key], r["render_dlog2"]) for r in rows if r["layout"] == "identity")
+    xs, ys = np.log([c[0] for c in curve]), [c[1] for c in curve]
+    if not xs[0] <= np.log(nbytes) <= xs[-1]:
+        return None
+    return float(np.interp(np.log(nbytes), xs, ys))
+
+
+def budget_verdicts(rows: list, key: str) -> list[dict]:
+    """Per identity row (its bytes of residency `key` the budget): the jaxlm row of least
+    render error within the budget, and its error over that identity bake's:
+    {budget, identity, best (None: nothing fits), ratio}."""
+    verdicts = []
+    for base in sorted((r for r in rows if r["layout"] == "identity"), key=lambda r: r[key]):
+        fits = [r for r in rows if r["layout"] != "identity" and r[key] <= base[key]]
+        best = min(fits, key=lambda r: r["render_dlog2"], default=None)
+        verdicts.append({"budget": base[key], "identity": base, "best": best,
+                         "ratio": None if best is None else best["render_dlog2"] / base["render_dlog2"]})
+    return verdicts
+
+
+def plot_rate_distortion(name: str, rows: list, axes) -> None:
+    """Render error against resident bytes into two matplotlib Axes (one per residency case),
+    a line per layout (identity: baked at reduced resolutions)."""
+    for ax, (key, label) in zip(axes, RESIDENCY):
+        for layout, style in (("identity", "o-"), ("optimized", "s--"), ("blocks", "^-.")):
+            mine = sorted((r for r in rows if r["layout"] == layout), key=lambda r: r[key])
+            if mine:
+                ax.plot([r[key] for r in mine], [r["render_dlog2"] for r in mine], style,
+                        label="identity, baked at 0.5-1.0 of the side" if layout == "identity" else layout)
+        ax.set_xscale("log")
+        ax.set_xlabel(f"resident bytes, {label}")
+        ax.set_ylabel("render error, mean |Δ log2 luminance|")
+        ax.set_title(f"{name}: {label}")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=8)

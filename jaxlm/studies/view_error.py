@@ -39,3 +39,39 @@ def error_image(view: View, error: np.ndarray, vmax: float) -> np.ndarray:
     image = np.full(view.texel.shape, np.nan)
     image[view.hit] = np.minimum(error, vmax)
     return image
+
+
+# ----------------------------------------------------------------------------- as the runtime samples
+OFF_2PCT = np.log2(1.02)   # "more than 2 % off" in log2 luminance
+
+
+def runtime_lighting(baked, camera, size: tuple[int, int], optimized=None, config: str = "hq"
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """(hit bool (H, W), lighting float32 (H, W, 3), 0 off the hits) of `baked` seen from
+    `camera`, or of its `jaxlm optimize` output `optimized`, the lightmap sampled bilinearly
+    as the runtime shader does (jaxlm.rendering.sampling)."""
+    from jaxlm.rendering import BASIS_MAPS, hit_lighting, sample_baked, sample_optimized, trace_view
+
+    view = trace_view(baked, camera, size)
+    uv = view.uv[view.hit]
+    b = (sample_baked(baked, uv, config, BASIS_MAPS) if optimized is None
+         else sample_optimized(optimized, baked, uv, config, BASIS_MAPS))
+    lit = np.zeros(view.hit.shape + (3,), np.float32)
+    lit[view.hit] = hit_lighting(view, baked, b, config)
+    return view.hit, lit
+
+
+def render_error(reference: list, candidate: list) -> tuple[float, float]:
+    """(mean |Δ log2 luminance|, share of pixels > 2 % off) over all cameras' common hits;
+    reference, candidate: runtime_lighting results per camera (the same cameras). Luminance
+    floors at 1e-3 of the reference's mean, so black stays comparable."""
+    from jaxlm.rendering.shading import luminance
+
+    diffs = []
+    for (hit_r, lit_r), (hit_c, lit_c) in zip(reference, candidate):
+        both = hit_r & hit_c
+        lum_r, lum_c = luminance(lit_r[both].astype(np.float64)), luminance(lit_c[both].astype(np.float64))
+        floor = 1e-3 * max(lum_r.mean(), 1e-12)
+        diffs.append(np.abs(np.log2(np.maximum(lum_c, 0) + floor) - np.log2(lum_r + floor)))
+    d = np.concatenate(diffs)
+    return float(d.mean()), float((d > OFF_2PCT).mean())

@@ -218,17 +218,22 @@ def verdict_lines(name: str, rows: list) -> list[str]:
 
 
 def goal_line(rows: list) -> str:
-    """The issue's goal on one data set, one config resident: the best ratio over the budgets
-    below full resolution (reduced-resolution identity bakes)."""
-    ratios = [(v["ratio"], v) for v in budget_verdicts(rows, "total_one")
-              if v["ratio"] is not None and v["identity"]["point"] != "identity full"]
+    """The issue's goal on one data set, one config resident: each jaxlm point that takes fewer
+    bytes than full-resolution identity against the reduced-resolution identity curve at its
+    bytes (baseline_at); met where the ratio is <= GOAL."""
+    key, full = "total_one", next(r for r in rows if r["point"] == "identity full")
+    ratios = []
+    for r in rows:
+        base = None if is_identity(r) or r[key] >= full[key] else baseline_at(rows, key, r[key])
+        if base is not None:
+            ratios.append((r["render_dlog2"] / base, r))
+    head = f"goal (<= {GOAL}x the reduced-resolution identity at the same bytes, one config resident):"
     if not ratios:
-        return "goal (<= 0.7x the reduced-resolution identity, one config resident): NOT MET, no jaxlm layout fits any reduced budget"
-    ratio, v = min(ratios, key=lambda t: t[0])
-    met = [w["identity"]["point"] for r, w in ratios if r <= GOAL]
-    return (f"goal (<= {GOAL}x the reduced-resolution identity, one config resident): "
-            f"{'MET' if met else 'NOT MET'}; best {ratio:.2f}x ({v['best']['point']} vs {v['identity']['point']}); "
-            f"met at {len(met)} of {len(ratios)} reduced budgets{': ' + ', '.join(met) if met else ''}")
+        return f"{head} NOT MET: no jaxlm layout takes fewer bytes than full-resolution identity"
+    ratio, best = min(ratios, key=lambda t: t[0])
+    met = [r["point"] for q, r in ratios if q <= GOAL]
+    return (f"{head} {'MET' if met else 'NOT MET'}; best {best['point']} at {best[key]:,} bytes: {ratio:.2f}x; "
+            f"met by {len(met)} of {len(ratios)} points below full-resolution bytes{': ' + ', '.join(met) if met else ''}")
 
 
 def table(rows: list) -> str:
@@ -267,6 +272,8 @@ def main() -> None:
     parser.add_argument("--gi", type=int, default=256, metavar="RES", help="GI monastery crop atlas side")
     parser.add_argument("--out", type=Path, help="rows and plots (default bench_data()/rate_distortion)")
     parser.add_argument("--fresh", action="store_true", help="rebake instead of reading cached bakes")
+    parser.add_argument("--report", action="store_true",
+                        help="measure nothing: print the table and verdicts of the rows in --out and replot")
     args = parser.parse_args()
     cache = bench_data() / "rate_distortion"
     cache.mkdir(parents=True, exist_ok=True)
@@ -275,12 +282,13 @@ def main() -> None:
     sets = data_sets(args, cache)
     for name in args.sets:
         print(f"\n## {name}", flush=True)
-        rows = run(sets[name], cache, args.fresh)
+        rows = json.loads((out / f"{name}.json").read_text()) if args.report else run(sets[name], cache, args.fresh)
         print(table(rows))
         print()
         print("\n".join(verdict_lines(name, rows)))
         print(goal_line(rows))
-        (out / f"{name}.json").write_text(json.dumps(rows, indent=1))
+        if not args.report:
+            (out / f"{name}.json").write_text(json.dumps(rows, indent=1))
         plot(name, rows, out / f"{name}.png")
         print(f"wrote {out / f'{name}.json'}, {out / f'{name}.png'}", flush=True)
 

@@ -37,15 +37,18 @@ its noise calls for:
     and stays. It averages the b maps in a form that does not turn with the RNM basis
     (`basis_free`: texture frames turn fast on curved meshes, at the poles of a sphere's
     mapping), the dom maps, and the sampled light's dir as dom-weighted vectors;
-(c) charts of fewer than `SMALL_CHART` texels, too small to average within, go to OIDN (all
-    charts do when the noise is unknown or the smoothing is off);
+(c) OIDN runs only where the noise is unknown (one round) or the smoothing is off; then the
+    smoothing stops at relative differences and leaves charts of fewer than `SMALL_CHART`
+    texels to OIDN. With the noise known, OIDN before the smoothing made the objects of the
+    Mitsuba cases worse, most on charts of a few texels (see `denoise_lighting`);
 (d) every denoised colour channel is clamped to its noisy value ± `CLAMP_SE` standard errors
     (and >= 0), and a map whose relative standard error (of its RGB sum, against the texel's
     exact + sampled light) is at or below the noise target (`bake.noise_target`, else
     `KEEP_REL_SE`) keeps its noisy value, and its dir too for a dom map.
-Measured on the curved Mitsuba case at 64 samples, objects' texels (median / p90 error): OIDN
-then the smoothing with fixed relative stops and per-texel variance 5.35% / 21.2%; this
-4.22% / 18.3% (tests/bake/test_denoise_mitsuba.py).
+Measured on the Mitsuba cases at 64 samples, objects' texels (median / p90 error): curved,
+OIDN then the smoothing with fixed relative stops and per-texel variance 5.35% / 21.2%, this
+4.22% / 18.2%; cluttered (contact shadows, small charts) 4.26% / 25.8% and 3.18% / 18.6%
+(tests/bake/test_denoise_mitsuba.py).
 
 Only sampled effects are denoised (sky, rect lights, indirect: `Lighting.stochastic`); delta
 lights are exact (`Lighting.delta`) and are recombined untouched by the lighting stage's own
@@ -464,8 +467,8 @@ def basis_bound(s: np.ndarray, g: np.ndarray, u: np.ndarray, n: np.ndarray) -> n
     return s[:, None, :] + np.einsum("ncx,nkx->nkc", g, u)
 
 
-def _smooth_stochastic(stochastic: np.ndarray, variance: np.ndarray, samples,
-                       chart: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _smooth_stochastic(stochastic: np.ndarray, variance: np.ndarray, samples, chart: np.ndarray,
+                       small_chart: int) -> tuple[np.ndarray, np.ndarray]:
     """smooth_charts on a bake's sampled part (N, 30) float32, once per distinct config: its dom
     maps, its b maps in `basis_free` form (so that texels whose RNM bases turn against each
     other, as texture frames do on curved meshes, still average the same light; the normal stop
@@ -473,7 +476,7 @@ def _smooth_stochastic(stochastic: np.ndarray, variance: np.ndarray, samples,
     much as its light, then renormalised); guided by dom and s and their noise variance (from
     the per-channel variance (N, 30); s's as if its three lobes' noise were fully correlated:
     they share their rays). samples: jaxlm.baker.types.Samples (normal, basis, texel_xy,
-    atlas_size); chart: int (N,). Returns float32 (N, 30) and the variance of each colour map's
+    atlas_size); chart: int (N,); small_chart: charts of fewer texels are left alone. Returns float32 (N, 30) and the variance of each colour map's
     RGB sum carried through the smoothing, float32 (N, 8) (maps as in `map_stderr`; a b map's
     scaled as its s)."""
     first = CONFIGS[0]
@@ -492,7 +495,7 @@ def _smooth_stochastic(stochastic: np.ndarray, variance: np.ndarray, samples,
         guide_var += [own[:, 0], np.sqrt(own[:, 1:]).mean(axis=1) ** 2]
     smoothed, carried = smooth_charts(np.concatenate(guides + rest, axis=1), len(guides), samples.normal,
                                       chart, samples.texel_xy, samples.atlas_size,
-                                      variance=np.stack(guide_var, axis=1))
+                                      variance=np.stack(guide_var, axis=1), small_chart=small_chart)
     out = stochastic.copy()
     out_var = np.empty((len(out), 4 * len(CONFIGS)), np.float32)
     for k, c in enumerate(distinct):
@@ -587,7 +590,7 @@ def denoise_lighting(lighting, samples, *, enabled: bool = True, smooth: bool = 
     lighting: jaxlm.baker.lighting.Lighting (texels, delta: the exact part, stochastic: the sampled
     part or None, both float32 (N, 30), variance (N, 30) or None: unknown, no noise guidance);
     samples: jaxlm.baker.types.Samples (texel_xy, atlas_size, normal, basis, optional
-    extra["chart"], the chart of each sample). smooth: run `smooth_charts` after OIDN.
+    extra["chart"], the chart of each sample). smooth: run `smooth_charts` (off: OIDN alone).
     noise_target: relative standard error at or below which a map is kept as sampled (None:
     KEEP_REL_SE). Returns lighting.texels itself when disabled or nothing was sampled (the
     denoiser does not run); else `combine(delta, denoised stochastic)`, float32 (N, 30), and
@@ -610,21 +613,20 @@ def denoise_lighting(lighting, samples, *, enabled: bool = True, smooth: bool = 
         variance[:, COLOUR_CHANNELS] = pool_variance(variance[:, COLOUR_CHANNELS], ~dark, samples.normal,
                                                      chart, samples.texel_xy, samples.atlas_size,
                                                      basis=samples.basis)
-    # OIDN takes the charts the smoothing leaves alone (too small), or every chart when the
-    # noise is unknown or the smoothing is off: on the curved Mitsuba case at 64 samples, OIDN
-    # before the noise-guided smoothing raised the objects' p90 error from 18.5% to 20.8%
-    _, chart_index, chart_size = np.unique(chart, return_inverse=True, return_counts=True)
-    to_oidn = (chart_size[chart_index.reshape(-1)] < SMALL_CHART) | (not guided)
+    # OIDN only where the noise-guided smoothing cannot run (noise unknown, or smoothing off):
+    # before that smoothing, on the curved Mitsuba case at 64 samples, it raised the objects'
+    # p90 error from 18.5% to 20.8%, and on the cluttered case's charts of 4-7 texels from
+    # 26% (raw) to 42%
     denoised = stochastic.copy()
-    if to_oidn.any():
-        denoised[np.ix_(to_oidn, COLOUR_CHANNELS)] = denoise_atlas(
-            stochastic[np.ix_(to_oidn, COLOUR_CHANNELS)], samples.texel_xy[to_oidn], samples.atlas_size,
-            np.asarray(chart)[to_oidn], progress=progress)
+    if not guided:
+        denoised[:, COLOUR_CHANNELS] = denoise_atlas(stochastic[:, COLOUR_CHANNELS], samples.texel_xy,
+                                                     samples.atlas_size, chart, progress=progress)
     denoised = clamp_to_noise(denoised, stochastic, variance)
     lighting.timings["denoise.oidn"] = time.perf_counter() - t0
     carried = map_stderr(variance) ** 2
     if smooth:
-        denoised, carried = _smooth_stochastic(denoised, variance, samples, chart)
+        denoised, carried = _smooth_stochastic(denoised, variance, samples, chart,
+                                               small_chart=2 if guided else SMALL_CHART)
         denoised = clamp_to_noise(denoised, stochastic, variance)
         lighting.timings["denoise.smooth"] = time.perf_counter() - t0 - lighting.timings["denoise.oidn"]
     level = map_level(lighting.delta.astype(np.float64) + stochastic)   # the texel's light

@@ -120,16 +120,19 @@ def test_pooled_variance_lifts_the_rough_per_texel_underestimates_within_each_ch
     assert pooled[xy[:, 0] == 39].mean() < 1.2 * pooled[inner].mean()
 
 
-def test_oidn_runs_only_on_charts_too_small_to_smooth(monkeypatch):
-    xy, _ = atlas((8, 72, 8, 72), (80, 83, 80, 83), (90, 92, 90, 94))   # 64², 9 and 8 texels
+def test_oidn_runs_only_where_the_noise_is_unknown_or_the_smoothing_off(monkeypatch):
+    xy, _ = atlas((8, 72, 8, 72), (80, 83, 80, 83))                     # 64² and 9 texels
     n = len(xy)
     stochastic = np.zeros((n, 30), np.float32)
     stochastic[:, COLOUR] = mc_noise(np.ones(n), 0.05, seed=4, channels=len(COLOUR))
     seen = []
     atlas_denoise = dn.denoise_atlas
     monkeypatch.setattr(dn, "denoise_atlas", lambda v, *a, **k: seen.append(len(v)) or atlas_denoise(v, *a, **k))
-    dn.denoise_lighting(lighting_of(np.zeros((n, 30)), stochastic, stderr=0.05), flat_samples(xy), progress=False)
-    assert seen == [17]
-    dn.denoise_lighting(lighting_of(np.zeros((n, 30)), stochastic, stderr=0.05), flat_samples(xy),
-                        smooth=False, progress=False)
-    assert seen == [17, n]
+    guided = lighting_of(np.zeros((n, 30)), stochastic, stderr=0.05)
+    texels = dn.denoise_lighting(guided, flat_samples(xy), progress=False)
+    assert seen == [] and np.std(texels[:, COLOUR]) < np.std(stochastic[:, COLOUR]) / 3
+    dn.denoise_lighting(guided, flat_samples(xy), smooth=False, progress=False)
+    unknown = lighting_of(np.zeros((n, 30)), stochastic)
+    unknown.variance = None
+    dn.denoise_lighting(unknown, flat_samples(xy), progress=False)
+    assert seen == [n, n]

@@ -23,13 +23,16 @@ from jaxlm.contracts.errors import JaxlmError
 from jaxlm.contracts.files import atomic_path, check_output
 
 ALL_MODES = tuple(range(1, 15))
+# The modes that won at least 1% of the blocks of the benchmark's lightmaps and HDR images
+# with every mode tried (4, 5, 8, 9 and 14 won under 0.5%): fast tries only these.
+FAST_MODES = (1, 2, 3, 6, 7, 10, 11, 12, 13)
 # bc6h_modes.encode options of each quality preset (benchmarks/bc6h.py measures them):
-# fast fits mode 11 once and every other mode without refits in each block's best-estimated
+# fast fits mode 11 once and FAST_MODES without refits in each block's best-estimated
 # partition; default refines mode 11 (LS, polish, optax) and tries 2 partitions with one
 # refit round; best searches 8 partitions, refits each mode's quantized endpoints, refines
 # mode 11 longer.
 PRESETS = {
-    "fast": dict(modes=ALL_MODES, partitions=1, rounds=0, iterations=1, polish_rounds=0,
+    "fast": dict(modes=FAST_MODES, partitions=1, rounds=0, iterations=1, polish_rounds=0,
                  refine_steps=0),
     "default": dict(modes=ALL_MODES, partitions=2, rounds=1),
     "best": dict(modes=ALL_MODES, partitions=8, rounds=2, refits=1, iterations=3,

@@ -18,8 +18,8 @@ import numpy as np
 
 from jaxlm.baker import embree
 from jaxlm.baker.kernels import FAR, ray_offset, shadow_ray
-from jaxlm.baker.sampling import (basis_lobes, cosine_around, lattice_point, lobe_integral,
-                                  rect_reaches, rect_sample, texel_shift, uniform)
+from jaxlm.baker.sampling import (basis_lobes, cosine_around, lattice, lattice_point,
+                                  lobe_integral, rect_reaches, rect_sample, texel_shift, uniform)
 
 # Per-texel sums of the sampled pass: per rect, 7 (g_b0..2, g_n, Σ w_n ω xyz); then the sky's
 # 11 (Σ w_b0..2 and Σ w_n over all samples, the same over visible samples, Σ w_n ω xyz over
@@ -460,7 +460,7 @@ def warm_up(packet) -> None:
     passes use; packet: a jaxlm.baker.embree packet (Tracer.packet). Its rays are not counted."""
     position, normal = np.zeros((1, 3)), np.array([[0.0, 0.0, 1.0]])
     basis = np.ascontiguousarray(np.broadcast_to(normal[:, None, :], (1, 3, 3)))
-    texel, points = np.zeros(1, np.int64), np.full((2, 2), 0.5)
+    texel, points = np.zeros(1, np.int64), lattice(2)   # read-only, as the passes pass it
     rects = np.array([[0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, -1.0, 4.0]])
     colors, keys = np.ones((1, 2, 3)), np.arange(3, dtype=np.uint64)
     starts = np.array([0, 15], np.int64)

@@ -10,6 +10,7 @@ random shift per texel (Cranley-Patterson rotation, `texel_shift`, `lattice_poin
 
 from __future__ import annotations
 
+import functools
 import math
 import zlib
 
@@ -53,9 +54,13 @@ def kronecker_steps(dims: int) -> np.ndarray:
     return 1.0 / phi ** np.arange(1, dims + 1)
 
 
+@functools.lru_cache(maxsize=64)
 def lattice(samples: int) -> np.ndarray:
-    """(samples, 2) float64 in [0, 1): the 2D R_2 lattice, the same for every texel."""
-    return (0.5 + np.arange(samples)[:, None] * kronecker_steps(2)[None, :]) % 1.0
+    """(samples, 2) float64 in [0, 1), read-only: the 2D R_2 lattice, the same for every texel
+    (cached: the passes ask for it once per chunk and round)."""
+    points = (0.5 + np.arange(samples)[:, None] * kronecker_steps(2)[None, :]) % 1.0
+    points.flags.writeable = False
+    return points
 
 
 @numba.njit(nogil=True, cache=True, inline="always")
@@ -67,8 +72,10 @@ def texel_shift(key, texel):
 @numba.njit(nogil=True, cache=True, inline="always")
 def lattice_point(points, s, shift0, shift1):
     """(u0, u1): lattice point s of `points` (S, 2) moved by a texel's shift (`texel_shift`),
-    modulo 1."""
-    return (points[s, 0] + shift0) % 1.0, (points[s, 1] + shift1) % 1.0
+    modulo 1. Both terms lie in [0, 1), so the sum is below 2 and v - 1 is exact: the same
+    value as `% 1.0`, without a call to fmod."""
+    u0, u1 = points[s, 0] + shift0, points[s, 1] + shift1
+    return u0 - 1.0 if u0 >= 1.0 else u0, u1 - 1.0 if u1 >= 1.0 else u1
 
 
 def round_seed(seed: int, round_: int) -> int:

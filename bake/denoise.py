@@ -594,7 +594,8 @@ def denoise_lighting(lighting, samples, *, enabled: bool = True, smooth: bool = 
     noise_target: relative standard error at or below which a map is kept as sampled (None:
     KEEP_REL_SE). Returns lighting.texels itself when disabled or nothing was sampled (the
     denoiser does not run); else `combine(delta, denoised stochastic)`, float32 (N, 30), and
-    records timings["denoise"] (with its parts "denoise.oidn", "denoise.smooth") and
+    records timings["denoise"] (with its parts "denoise.noise": the pooled variance,
+    "denoise.oidn" when OIDN ran, "denoise.smooth") and
     lighting.noise (a NoiseReport).
     """
     stochastic = lighting.stochastic
@@ -618,17 +619,20 @@ def denoise_lighting(lighting, samples, *, enabled: bool = True, smooth: bool = 
     # p90 error from 18.5% to 20.8%, and on the cluttered case's charts of 4-7 texels from
     # 26% (raw) to 42%
     denoised = stochastic.copy()
+    lighting.timings["denoise.noise"] = time.perf_counter() - t0
     if not guided:
+        t1 = time.perf_counter()
         denoised[:, COLOUR_CHANNELS] = denoise_atlas(stochastic[:, COLOUR_CHANNELS], samples.texel_xy,
                                                      samples.atlas_size, chart, progress=progress)
-    denoised = clamp_to_noise(denoised, stochastic, variance)
-    lighting.timings["denoise.oidn"] = time.perf_counter() - t0
+        denoised = clamp_to_noise(denoised, stochastic, variance)
+        lighting.timings["denoise.oidn"] = time.perf_counter() - t1
     carried = map_stderr(variance) ** 2
     if smooth:
+        t1 = time.perf_counter()
         denoised, carried = _smooth_stochastic(denoised, variance, samples, chart,
                                                small_chart=2 if guided else SMALL_CHART)
         denoised = clamp_to_noise(denoised, stochastic, variance)
-        lighting.timings["denoise.smooth"] = time.perf_counter() - t0 - lighting.timings["denoise.oidn"]
+        lighting.timings["denoise.smooth"] = time.perf_counter() - t1
     level = map_level(lighting.delta.astype(np.float64) + stochastic)   # the texel's light
     before = relative(map_stderr(variance), level)
     quiet = before <= (KEEP_REL_SE if noise_target is None else noise_target)

@@ -17,8 +17,8 @@ rows:
 The last rows per scene bake `--ref-samples` (4096) samples, one seed: the goal compares the
 64-sample denoised merge reduction with theirs (raw and denoised both printed). That bake is
 cached in bench_data()/bake_noise_cache (jaxlm.studies.data), keyed by the scene, texels and
-lighting code. The denoiser is OIDN plus the edge-aware smoothing within charts (`--no-smooth`:
-OIDN only).
+lighting code. The denoiser is the bake's: the noise-guided smoothing within charts
+(`--no-smooth`: OIDN only).
 
 The monastery is baked as a crop at the texel density of the full level's 3500² atlas, so its
 charts have their real size: the faces whose centroid lies in the `--crop`-metre (x, z)
@@ -139,7 +139,7 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--ref-texels", type=int, default=256, help="texels compared with Mitsuba")
     p.add_argument("--ref-spp", type=int, default=4096, help="Mitsuba samples (0: skip)")
     p.add_argument("--smooth", action=argparse.BooleanOptionalAction, default=True,
-                   help="the edge-aware smoothing after OIDN (jaxlm.baker.denoise.smooth_charts)")
+                   help="the noise-guided smoothing (jaxlm.baker.denoise.smooth_charts); off: OIDN only")
     p.add_argument("--json", type=Path, help="also write the rows here")
     args = p.parse_args(argv)
 

@@ -186,8 +186,8 @@ def noise_section(baked: Baked) -> str:
     rows = [[name, *(percent(x) for x in row[:4]), "–" if np.isnan(row[4]) else f"{100 * row[4]:.0f}%"]
             for name, row in zip(NOISE_MAPS, baked.noise.astype(np.float64))]
     return ("<h2>Bake noise</h2><p>Relative standard error of each map's sampled light, over its "
-            "lit texels, as the bake estimated it; after denoising it counts the smoothing, the "
-            "clamps and the maps kept as sampled, not OIDN's own reduction.</p>"
+            "lit texels, as the bake estimated it from its independent rounds; after denoising, as "
+            "carried through the smoothing and its clamps (maps kept as sampled keep theirs).</p>"
             + _table("estimated noise per map", ["map", "before median", "before p90", "after median",
                                                  "after p90", "kept as sampled"], rows))
 

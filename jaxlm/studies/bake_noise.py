@@ -165,7 +165,7 @@ def run_scene(name: str, d: dict, base_dir: Path, *, samples: Sequence[int], ref
     """The rows (module docstring) of scene dict `d` at each of `samples` spp, then the
     `ref_samples` reference rows (that bake cached in cache_dir). ref_spp > 0 measures the
     bias against Mitsuba 3 at that many samples on `ref_texels` texels. smooth: the
-    edge-aware smoothing after OIDN. Prints each row as it is done."""
+    noise-guided smoothing (off: OIDN alone). Prints each row as it is done."""
     from jaxlm.baker.denoise import denoise_lighting
 
     t0 = time.perf_counter()
@@ -208,7 +208,7 @@ def cornell_rows(resolution: int, samples: Sequence[int], ref_samples: int, ref_
                  ref_texels: int = 64) -> list[dict]:
     """`run_scene` on the Cornell GI scene (cornell_gi) at `resolution`, not cached, after a
     1-spp warm-up bake (compilation is not bake time); the denoiser as the benchmark's default
-    (OIDN + smoothing)."""
+    (the bake's)."""
     scene, tracer, atlas, _ = prepare(*cornell_gi(resolution))
     light(scene, tracer, atlas, 1, seed=0)
     return run_scene("cornell", *cornell_gi(resolution), samples=samples, ref_samples=ref_samples,
@@ -263,17 +263,24 @@ def series(rows: list[dict], scene: str, denoise: bool) -> dict[str, np.ndarray]
             "merge": np.array([r["merge"] for r in mine], np.float64)}
 
 
+STAND_IN_NOISE = 0.05   # relative standard error of denoise_seconds' stand-in variance
+
+
 def denoise_seconds(stochastic: np.ndarray, samples, smooth: bool, what: str) -> float:
     """Seconds of the bake's denoise stage (jaxlm.baker.denoise.denoise_lighting) on stand-in
-    sampled texels float32 (N, 30) over `samples`' atlas (texel_xy, normal, atlas_size,
-    extra["chart"]); prints them and their parts after `what`."""
+    sampled texels float32 (N, 30) over `samples`' atlas (texel_xy, normal, basis, atlas_size,
+    extra["chart"]), with a stand-in measured noise (STAND_IN_NOISE of each value: the default,
+    noise-guided path); prints them and their parts after `what`."""
     from jaxlm.baker.denoise import denoise_lighting
     from jaxlm.baker.lighting import Lighting
 
+    variance = (STAND_IN_NOISE * stochastic) ** 2
     lighting = Lighting(texels=stochastic, delta=np.zeros_like(stochastic), stochastic=stochastic,
-                        rays={}, culled={}, plan=None)
+                        rays={}, culled={}, plan=None, variance=variance)
     denoise_lighting(lighting, samples, smooth=smooth, progress=True)
     t = lighting.timings
-    print(f"  {what}: {t['denoise']:.1f} s (OIDN {t['denoise.oidn']:.1f} s, "
-          f"smoothing {t.get('denoise.smooth', 0.0):.1f} s)")
+    parts = ", ".join(f"{label} {t[key]:.1f} s" for key, label in
+                      (("denoise.noise", "noise"), ("denoise.oidn", "OIDN"), ("denoise.smooth", "smoothing"))
+                      if key in t)
+    print(f"  {what}: {t['denoise']:.1f} s ({parts})")
     return t["denoise"]

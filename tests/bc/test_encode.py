@@ -6,7 +6,7 @@ import imagecodecs
 import numpy as np
 import pytest
 
-from jaxlm.bc import images, mips
+from jaxlm.bc import bc6h, blocks_to_image, images, mips
 from jaxlm.bc.encoding import encode, encode_image
 from jaxlm.bc.mipped_dds import level_bytes, read_chain
 from jaxlm.bc.synthetic import lighting_image
@@ -157,6 +157,9 @@ def test_encode_image_mips_decode_with_imagecodecs():
     chain = mips.mip_chain(image)
     for level, payload, (h, w) in zip(chain, levels, mips.level_sizes(19, 26)):
         decoded = bcdec_level(payload, h, w, False)
+        ours = blocks_to_image(bc6h.decode(payload).astype(np.float32), (h + 3) // 4 * 4,
+                               (w + 3) // 4 * 4)[:h, :w]
+        np.testing.assert_array_equal(decoded, ours)      # every mode written decodes alike
         err = np.sqrt(np.mean((np.log2(1 + decoded) - np.log2(1 + level.astype(np.float64))) ** 2))
         assert err < 0.1, (h, w, err)   # small levels of this high-contrast image, fast preset
     assert len(encode_image(image, quality="fast", mips=False).levels) == 1

@@ -162,15 +162,15 @@ def point(name: str, baked: Baked, reference: list, cameras, **options) -> dict:
     return row
 
 
-def run(data: DataSet, cache: Path, fresh: bool) -> list:
-    """All points of one data set."""
+def run(data: DataSet, cache: Path, fresh: bool, sides=SIDES) -> list:
+    """All points of one data set (identity also baked at `sides` of the side)."""
     full = cached_bake(data, data.resolution, data.samples, cache, fresh)
     reference_bake = (full if data.reference_samples is None
                       else cached_bake(data, data.resolution, data.reference_samples, cache, fresh))
     cameras = data.cameras(full)
     reference = [runtime_lighting(reference_bake, c, SIZE) for c in cameras]
     rows = [point("identity full", full, reference, cameras, layout="identity")]
-    for side in SIDES:
+    for side in sides:
         try:
             reduced = cached_bake(data, max(8, round(data.resolution * side)), data.samples, cache, fresh)
         except JaxlmError as e:   # e.g. more charts than a small atlas holds
@@ -272,6 +272,8 @@ def main() -> None:
     parser.add_argument("--gi", type=int, default=256, metavar="RES", help="GI monastery crop atlas side")
     parser.add_argument("--out", type=Path, help="rows and plots (default bench_data()/rate_distortion)")
     parser.add_argument("--fresh", action="store_true", help="rebake instead of reading cached bakes")
+    parser.add_argument("--sides", type=float, nargs="+", default=list(SIDES),
+                        help="the reduced resolutions of the identity baseline, as fractions of the side")
     parser.add_argument("--report", action="store_true",
                         help="measure nothing: print the table and verdicts of the rows in --out and replot")
     args = parser.parse_args()
@@ -282,7 +284,10 @@ def main() -> None:
     sets = data_sets(args, cache)
     for name in args.sets:
         print(f"\n## {name}", flush=True)
-        rows = json.loads((out / f"{name}.json").read_text()) if args.report else run(sets[name], cache, args.fresh)
+        if args.report:
+            rows = json.loads((out / f"{name}.json").read_text())
+        else:
+            rows = run(sets[name], cache, args.fresh, args.sides)
         print(table(rows))
         print()
         print("\n".join(verdict_lines(name, rows)))

@@ -84,20 +84,18 @@ def read_indirection_for(out: Path, layout, baked: Baked) -> np.ndarray | None:
 def check_indirection(indirection: np.ndarray | None, layout, baked: Baked, remap_xy: np.ndarray,
                       size) -> list[str]:
     """Problems of an indirection (uint16 (rows, columns, 2) or None) of `layout`: inside the
-    packed atlas `size`, sending each baked texel to its remap_xy, and a per-texel one equal
-    pixel by pixel to the one rebuilt from remap_xy and the baked texel_xy."""
+    packed atlas `size`; a per-texel one equal pixel by pixel to the one rebuilt from remap_xy
+    and the baked texel_xy, a per-block one sending each baked texel to its remap_xy."""
     if indirection is None:
         return []
     limit = np.asarray(size) // BLOCK_SIDE if layout == BLOCKS else np.asarray(size)
     if (indirection[..., 0] >= limit[0]).any() or (indirection[..., 1] >= limit[1]).any():
         return [f"{INDIRECTION}: points outside the {size[0]}x{size[1]} packed atlas"]
-    px, py = packed_pixels(indirection, layout, baked.texel_xy[:, 0], baked.texel_xy[:, 1])
-    astray = (px != remap_xy[:, 0]) | (py != remap_xy[:, 1])
-    if astray.any():
+    if layout == BLOCKS:   # blocks no tap reads point anywhere: only the texels' packed pixels are fixed
+        px, py = packed_pixels(indirection, layout, baked.texel_xy[:, 0], baked.texel_xy[:, 1])
+        astray = (px != remap_xy[:, 0]) | (py != remap_xy[:, 1])
         return [f"{INDIRECTION}: sends {int(astray.sum())} baked texels elsewhere than remap_xy "
-                f"(first row {int(np.argmax(astray))})"]
-    if layout == BLOCKS:   # blocks without a texel point at their own packed copy: nothing to rebuild
-        return []
+                f"(first row {int(np.argmax(astray))})"] if astray.any() else []
     wrong = (indirection != build_indirection(remap_xy, baked.texel_xy, baked.atlas_size)).any(axis=2)
     if wrong.any():
         y, x = np.argwhere(wrong)[0]

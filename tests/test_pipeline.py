@@ -37,12 +37,12 @@ def baked_file(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def outputs(baked_file, tmp_path_factory):
-    """OUT folder per layout, written through the CLI."""
+    """OUT folder per layout, written through the CLI (the layout itself: --no-fallback)."""
     root = tmp_path_factory.mktemp("out")
     outs = {}
     for layout in LAYOUTS:
         out = root / layout
-        assert main(["optimize", str(baked_file), "-o", str(out), "--layout", layout, "-q"]) == 0
+        assert main(["optimize", str(baked_file), "-o", str(out), "--layout", layout, "--no-fallback", "-q"]) == 0
         outs[layout] = out
     return outs
 

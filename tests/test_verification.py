@@ -157,3 +157,18 @@ def test_catches_bytes_that_leave_out_the_indirection(copy):
     report["bytes"]["total_one"] -= report["bytes"]["indirection"]
     (out / "report.json").write_text(json.dumps(report))
     assert any("bytes.total_one" in p for p in verify(baked, out))
+
+
+def test_a_blocks_output_with_a_per_texel_sized_indirection_is_one_clear_error(fresh, tmp_path):
+    from jaxlm.contracts.dds import write_indirection
+    from jaxlm.contracts.errors import JaxlmError
+
+    baked, _ = fresh
+    out = tmp_path / "blocks"
+    assert main(["optimize", str(baked), "-o", str(out), "--layout", "blocks", "--no-fallback", "-q"]) == 0
+    assert json.loads((out / "report.json").read_text())["layout"] == "blocks"
+    assert verify(baked, out) == []
+    w, h = small_baked(800, seed=2)["atlas_size"]
+    write_indirection(out / "indirection.dds", np.zeros((h, w, 2), np.uint16))
+    with pytest.raises(JaxlmError, match=rf"{w}x{h}, the baked atlas is {w}x{h} \(per 4x4 block: "):
+        verify(baked, out)

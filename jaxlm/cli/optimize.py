@@ -32,6 +32,9 @@ def register(subparsers) -> None:
                         "blocks: whole 4x4 blocks of the baked atlas shared when every texel pair "
                         "meets the rule (merged with the exact method whatever --method says), "
                         "an indirection entry per block")
+    p.add_argument("--no-fallback", dest="fallback", action="store_false",
+                   help="write the --layout asked for even where it loses to identity on both bytes "
+                        "(one config resident) and error")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bars or stage lines")
     p.set_defaults(func=run)
 
@@ -41,6 +44,7 @@ def run(args) -> int:
 
     optimized = optimize_file(args.baked, args.out, eps=args.eps, abs_tol=args.abs_tol, method=args.method,
                               layout=args.layout, seed=args.seed, progress=not args.quiet, force=args.force,
+                              fallback=args.fallback,
                               log=None if args.quiet else echo)
     if not args.quiet:
         echo(f"jaxlm optimize: wrote {args.out}: {bytes_summary(optimized.report['bytes'])}")

@@ -5,8 +5,9 @@ The delta pass spends a few flops per ray; as numpy it cost more than embree's t
 toward every delta light and traces them in Embree packets of 8 (jaxlm.baker.embree) in one loop, and
 `shade_delta` turns their visibility into the 30 float32 channels in another, recomputing each
 light's direction rather than storing it; both in float64 (from float64 or float32 samples), in
-a fixed order (same bytes for any chunking or thread count). `delta_rays` is the one-light form,
-as arrays (next-event estimation).
+a fixed order (same bytes for any chunking or thread count). `shadow_ray` is one such ray (the
+indirect pass's next events use it too, jaxlm.baker.paths); `delta_rays` the one-light form, as
+arrays (benchmarks/bake.py replays them through bare embreex).
 """
 
 from __future__ import annotations

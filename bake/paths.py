@@ -327,7 +327,6 @@ def indirect_texels(packet, position, normal, basis, texel, eps_base, eps_per_po
     shadow_light = np.empty(capacity, np.int64)    # delta emitters first, then the rects
     blocked = np.empty(max(capacity, n_paths), np.bool_)
     tmax_far = np.full(n_paths, FAR)
-    u = np.empty(dims)
     for depth in range(1, bounces + 1):
         trace_closest(packet, origin, direction, alive, count, face, t)
         path_rays += count

@@ -85,9 +85,10 @@ SMOOTH_LEVELS = 4        # a-trous levels: steps 1, 2, 4, 8 texels, a reach of 2
 SMOOTH_SIGMA = 0.1       # range stop: relative luminance difference of a map, per level ...
 SMOOTH_DECAY = 0.5       # ... times this at each level
 SMOOTH_NORMAL_POWER = 16.0   # normal stop: weight (n_i . n_j)^power; the basis stop likewise
+# (64 before: on the curved Mitsuba case at 64 samples the objects' p90 error 21.8%, at 16 18.6%)
 NOISE_STOP = 2.0     # range stop on noise: weight exp(-d² / (2 NOISE_STOP² (var_i + var_j)))
 CLAMP_SE = 2.0       # a denoised value stays within its noisy value ± CLAMP_SE standard errors
-# (on the curved Mitsuba case at 1,024 spp, objects only: p90 7.1% at 3, 6.6% at 2; raw 6.0%)
+# (the issue's "a few": on the Mitsuba cases at 64 samples 1.5 and 3 err about as much)
 KEEP_REL_SE = 0.01   # default noise target: a map this quiet is kept as sampled (the merge rule's 1%)
 SMALL_CHART = 16     # charts of fewer texels are not smoothed (too little to average with)
 _B3 = np.array([1 / 16, 1 / 4, 3 / 8, 1 / 4, 1 / 16])   # the a-trous B3-spline taps
@@ -476,9 +477,9 @@ def _smooth_stochastic(stochastic: np.ndarray, variance: np.ndarray, samples, ch
     much as its light, then renormalised); guided by dom and s and their noise variance (from
     the per-channel variance (N, 30); s's as if its three lobes' noise were fully correlated:
     they share their rays). samples: jaxlm.baker.types.Samples (normal, basis, texel_xy,
-    atlas_size); chart: int (N,); small_chart: charts of fewer texels are left alone. Returns float32 (N, 30) and the variance of each colour map's
-    RGB sum carried through the smoothing, float32 (N, 8) (maps as in `map_stderr`; a b map's
-    scaled as its s)."""
+    atlas_size); chart: int (N,); small_chart: charts of fewer texels are left alone. Returns
+    float32 (N, 30) and the variance of each colour map's RGB sum carried through the
+    smoothing, float32 (N, 8) (maps as in `map_stderr`; a b map's scaled as its s)."""
     first = CONFIGS[0]
     distinct = [first] + [c for c in CONFIGS[1:]
                           if not np.array_equal(stochastic[:, config_columns(c)], stochastic[:, config_columns(first)])]

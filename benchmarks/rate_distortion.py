@@ -35,6 +35,10 @@ JSON rows at full size). The measuring is jaxlm.studies (fronts.rate_distortion_
 view_error.runtime_lighting / render_error).
 
   flock /tmp/jaxlm-heavy.lock python -m benchmarks.rate_distortion [--sets cornell monastery_gi]
+  python -m benchmarks.rate_distortion --sets monastery_gi --sides 0.5 0.6 0.7 0.8 0.9 0.92 0.95
+
+(the second: identity bakes at the blocks layout's bytes too). A run's output, rows and plots
+are kept in notebooks/results/rate_distortion/.
 """
 
 from __future__ import annotations

@@ -372,8 +372,7 @@ def optimize(baked: Baked, *, eps: float = criterion.DEFAULT_EPS, abs_tol: float
         if not _loses(candidate.report, identity.report):
             record["shipped"] = name
             if name != layout:
-                stages.say(f"layout {layout} loses to identity on both bytes with one config resident and mean "
-                           f"lighting RMSLE: writing the {name} layout instead "
+                stages.say(f"writing the {name} layout instead: it does not lose to identity "
                            f"({_standing_line(candidate.report, identity.report)})")
             candidate.report["fallback"] = record
             return candidate

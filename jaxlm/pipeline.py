@@ -3,7 +3,7 @@
 `optimize(baked)` runs in memory and returns a `jaxlm.contracts.optimized.Optimized`;
 `optimize_file` is the command: load, optimize, save. Stages (each timed in report.json
 "times_s"):
-1. merge: jaxlm.merging.merge (skipped for layout "identity");
+1. merge: jaxlm.merging.merge (skipped for layout "identity"; whole blocks for "blocks");
 2. blocks: which pixel of the new atlas holds each merged texel (jaxlm.blocks);
 3. encode: the ten textures with jaxlm.bc (BC6H UF16 for lighting; directions as jaxlm.bc
    chooses), decoded again with jaxlm.bc to measure the error;
@@ -20,9 +20,8 @@ Layouts:
 - "blocks": the identity atlas's 4x4 blocks, shared whole (`share_blocks`): the exact merge
   (BLOCK_MERGE_METHOD, whatever `method` says: there are 16x fewer rows than texels, and the
   fast merge's jitted rounds recompile for 480 channels) runs on blocks as rows of 16 x 30
-  values (the rule on every texel pair at the same position),
-  a uniform block (all 16 texels within the rule of their mean) compared as its flat mean;
-  then every baked texel is checked against its shared texel's mean and a block holding a
+  values (the rule on every texel pair at the same position), a uniform block (all 16
+  texels within the rule of their mean) compared as its flat mean; then every baked texel is checked against its shared texel's mean and a block holding a
   violating texel is split off on its own (repeated until none). Only the positions a
   bilinear tap at the mesh's lightmap UVs can read count (jaxlm.blocks.shared.reachable_pixels):
   a block with none (gutter between charts) stores nothing and points at another block, and
@@ -32,8 +31,8 @@ Layouts:
 
 Never worse than identity (`fallback`, on by default): a layout that takes no fewer bytes
 than the identity layout with one config resident is checked against the identity layout's
-mean lighting RMSLE. A layout loses when it is no better on either; then the blocks layout is tried
-(unless it was the one asked for) and shipped if it does not lose, else the identity layout.
+mean lighting RMSLE. A layout loses when it is no better on either; then the blocks layout
+is tried (unless it was the one asked for) and shipped if it does not lose, else identity.
 report.json "fallback" records the comparisons either way.
 
 Errors (report.json "textures"), per texture, over all N input texels and 3 channels, each
@@ -44,7 +43,7 @@ input texel compared with the decoded texture at its remap_xy:
 - max_abs_err: max |d - x|.
 Bytes (report.json "bytes", `residency_bytes`): what a game keeps resident. raw_float32 =
 N * 30 * 4 (the baked texels); bc = this layout's BC payload (ten maps); indirection = 4 bytes
-per original atlas texel (R16G16_UINT), 0 for identity; total_both / total_one = payload of
+per original atlas texel (R16G16_UINT; per 4x4 block for "blocks"), 0 for identity; total_both / total_one = payload of
 ten maps (hq and lq resident) / of five (one config resident) plus the indirection;
 identity_both / identity_one the same for the identity layout (one byte per texel of the
 rounded baked atlas per map, no indirection); total_vs_identity_both / _one their ratios (the

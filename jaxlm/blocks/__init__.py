@@ -13,6 +13,10 @@ and `method="sorted"` keeps the merged texels in their given order (the unoptimi
 baseline). Both return the padded slot order; layout places the blocks in the atlas.
 
 No step draws random numbers: the assignment is a deterministic function of `merged`.
+
+The blocks layout (`jaxlm optimize --layout blocks`) keeps the baked atlas's own 4x4 blocks
+instead; its geometry (which blocks a tap reads, sharing, the per-block indirection) is
+jaxlm.blocks.shared.
 """
 
 from __future__ import annotations

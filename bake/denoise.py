@@ -77,12 +77,13 @@ from jaxlm.contracts.errors import JaxlmError
 COLOUR_CHANNELS = np.array([c for c, name in enumerate(CHANNELS) if ".dir." not in name])
 FILL_SIGMA = 2.0    # Gaussian of the dilation, in texels
 FILL_RADIUS = 6     # its truncation
-# The edge-aware smoothing after OIDN (`smooth_charts`), chosen on a 21k-texel monastery crop
-# against its 4096-sample bake: at 64 samples it triples the merge reduction (11% -> 31%) and
-# lowers the median error against that bake (1.22% -> 1.07%); wider or more lenient settings
-# merge more but err more (sigma 0.3: 40%, 1.5%)
+# The edge-aware smoothing (`smooth_charts`). Its relative range stop (where the noise is
+# unknown, after OIDN) was chosen on a 21k-texel monastery crop against its 4096-sample bake: at
+# 64 samples it tripled the merge reduction (11% -> 31%) and lowered the median error against
+# that bake (1.22% -> 1.07%); wider or more lenient settings merge more but err more (sigma 0.3:
+# 40%, 1.5%)
 SMOOTH_LEVELS = 4        # a-trous levels: steps 1, 2, 4, 8 texels, a reach of 2 (2^L - 1) = 30
-SMOOTH_SIGMA = 0.1       # range stop: relative luminance difference of a map, per level ...
+SMOOTH_SIGMA = 0.1       # relative range stop: relative luminance difference of a map, per level ...
 SMOOTH_DECAY = 0.5       # ... times this at each level
 SMOOTH_NORMAL_POWER = 16.0   # normal stop: weight (n_i . n_j)^power; the basis stop likewise
 # (64 before: on the curved Mitsuba case at 64 samples the objects' p90 error 21.8%, at 16 18.6%)
@@ -90,7 +91,7 @@ NOISE_STOP = 2.0     # range stop on noise: weight exp(-d² / (2 NOISE_STOP² (v
 CLAMP_SE = 2.0       # a denoised value stays within its noisy value ± CLAMP_SE standard errors
 # (the issue's "a few": on the Mitsuba cases at 64 samples 1.5 and 3 err about as much)
 KEEP_REL_SE = 0.01   # default noise target: a map this quiet is kept as sampled (the merge rule's 1%)
-SMALL_CHART = 16     # charts of fewer texels are not smoothed (too little to average with)
+SMALL_CHART = 16     # after OIDN, charts of fewer texels are not smoothed (left to OIDN)
 _B3 = np.array([1 / 16, 1 / 4, 3 / 8, 1 / 4, 1 / 16])   # the a-trous B3-spline taps
 
 

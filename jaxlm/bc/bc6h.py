@@ -327,8 +327,7 @@ def _refine(e0, e1, target, signed, metric, steps, learning_rate):
 
 # ---------------------------------------------------------------- per-chunk encoder
 
-def mode11_fit(x, *, signed, metric, iterations, polish_rounds, refine_steps, learning_rate,
-               axis_candidates=len(AXIS_FRACTIONS)):
+def mode11_fit(x, *, signed, metric, iterations, polish_rounds, refine_steps, learning_rate):
     """The mode-11 fit of sanitized blocks float32 (3,16,B) (traced inside a jit).
 
     Returns the targets (target, interp, tangent: `_targets`) and the best (q0, q1 int32
@@ -353,9 +352,8 @@ def mode11_fit(x, *, signed, metric, iterations, polish_rounds, refine_steps, le
     def along_axis(fraction):
         return mean + (lo + fraction * (hi - lo)) * axis
 
-    fractions = AXIS_FRACTIONS[:axis_candidates]
-    starts0 = jnp.stack([along_axis(a) for a, _ in fractions])         # (K,3,B)
-    starts1 = jnp.stack([along_axis(b) for _, b in fractions])
+    starts0 = jnp.stack([along_axis(a) for a, _ in AXIS_FRACTIONS])    # (K,3,B)
+    starts1 = jnp.stack([along_axis(b) for _, b in AXIS_FRACTIONS])
     state = (scored(starts0[0], starts1[0]), starts0[0], starts1[0])
     # A scan, not an unrolled loop: XLA's CPU fusion of unrolled candidates is much slower.
     state, _ = jax.lax.scan(lambda st, c: (improve(st, c[0], c[1]), None), state,
@@ -379,7 +377,7 @@ def mode11_fit(x, *, signed, metric, iterations, polish_rounds, refine_steps, le
 
 
 @partial(jax.jit, static_argnames=("signed", "metric", "iterations", "polish_rounds",
-                                   "refine_steps", "learning_rate", "axis_candidates"))
+                                   "refine_steps", "learning_rate"))
 def _encode_chunk(x, **options):
     """Sanitized blocks float32 (3,16,B) → mode-11 endpoints int32 (3,B) ×2, indices (16,B).
 
@@ -411,8 +409,7 @@ def pack_mode11(q0: np.ndarray, q1: np.ndarray, index: np.ndarray) -> np.ndarray
 
 def encode(blocks, *, signed: bool = False, metric: str = "log", iterations: int = 2,
            polish_rounds: int = 2, refine_steps: int = 4, learning_rate: float = 256.0,
-           axis_candidates: int = len(AXIS_FRACTIONS), chunk: int = 16384,
-           progress: bool = False) -> np.ndarray:
+           chunk: int = 16384, progress: bool = False) -> np.ndarray:
     """Encode 4×4 blocks as BC6H (mode 11).
 
     blocks: float (B,16,3), texels row-major inside each block. signed selects SF16 (else
@@ -420,8 +417,6 @@ def encode(blocks, *, signed: bool = False, metric: str = "log", iterations: int
     refinement (4 by default: it brings real blocks within 10% of an exhaustive search;
     iterations=1, polish_rounds=0, refine_steps=0 is the fastest setting) (learning_rate on the 16-bit interpolation scale, where one 10-bit step is 64;
     256 measured best on real and synthetic blocks, see benchmarks/bc6h.py).
-    axis_candidates: how many of AXIS_FRACTIONS start the fit (3 cost a third of the time of
-    all 10 in the fast setting with the same RMSLE to 4 digits on a 256² HDR image).
     Values BC6H cannot hold are replaced and counted in a RuntimeWarning (see `sanitize`).
     Returns uint8 (B,16). Deterministic: same input and options → same bytes.
     """
@@ -429,7 +424,7 @@ def encode(blocks, *, signed: bool = False, metric: str = "log", iterations: int
         raise JaxlmError(f"BC6H encode: metric must be one of {METRICS}, got {metric!r}")
     options = dict(signed=signed, metric=metric, iterations=iterations,
                    polish_rounds=polish_rounds, refine_steps=refine_steps,
-                   learning_rate=learning_rate, axis_candidates=axis_candidates)
+                   learning_rate=learning_rate)
     return encode_chunks(blocks, signed, lambda part: _encode_chunk(part, **options),
                          _pack_chunk, chunk, progress)
 

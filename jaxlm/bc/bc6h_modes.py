@@ -301,7 +301,7 @@ def pack(mode_of_block: np.ndarray, ends: np.ndarray, partition: np.ndarray,
 
 @partial(jax.jit, static_argnames=("signed", "metric", "modes", "partitions", "rounds",
                                    "refits", "iterations", "polish_rounds", "refine_steps",
-                                   "learning_rate", "axis_candidates"))
+                                   "learning_rate"))
 def _encode_chunk(x, *, signed, metric, modes, partitions, rounds, refits, **mode11):
     """Sanitized blocks float32 (3,16,B) → the best candidate of `modes` per block: err (B,),
     mode (B,), endpoints (4,3,B), partition (B,), index (16,B)."""
@@ -334,11 +334,10 @@ def _pack_chunk(err, mode_of_block, ends, partition, index) -> np.ndarray:
 def encode(blocks, *, modes=(11,), partitions: int = 4, rounds: int = 1, refits: int = 0,
            signed: bool = False, metric: str = "log", iterations: int = 2,
            polish_rounds: int = 2, refine_steps: int = 4, learning_rate: float = 256.0,
-           axis_candidates: int = len(bc6h.AXIS_FRACTIONS), chunk: int = 16384,
-           progress: bool = False) -> np.ndarray:
+           chunk: int = 16384, progress: bool = False) -> np.ndarray:
     """Encode 4×4 blocks float (B,16,3) as BC6H, each block in the best of `modes` (1-14).
 
-    Mode 11 is always fitted first (bc6h.encode's options: iterations ... axis_candidates);
+    Mode 11 is always fitted first (bc6h.encode's options: iterations ... learning_rate);
     modes 12-14 start from its endpoints and take `rounds` of LS refit and polish; modes
     1-10 try each block's `partitions` best-estimated partitions (rounds + 1 LS rounds each
     at full precision, then `refits` LS refits of each mode's quantized endpoints to their
@@ -352,15 +351,13 @@ def encode(blocks, *, modes=(11,), partitions: int = 4, rounds: int = 1, refits:
     if modes == (11,):
         return bc6h.encode(blocks, signed=signed, metric=metric, iterations=iterations,
                            polish_rounds=polish_rounds, refine_steps=refine_steps,
-                           learning_rate=learning_rate, axis_candidates=axis_candidates,
-                           chunk=chunk, progress=progress)
+                           learning_rate=learning_rate, chunk=chunk, progress=progress)
     if not 1 <= partitions <= 32 and set(modes) & set(TWO_REGION_MODES):
         raise JaxlmError(f"BC6H encode: partitions must be 1..32, got {partitions}")
     if metric not in bc6h.METRICS:
         raise JaxlmError(f"BC6H encode: metric must be one of {bc6h.METRICS}, got {metric!r}")
     options = dict(signed=signed, metric=metric, modes=modes, partitions=partitions,
                    rounds=rounds, refits=refits, iterations=iterations, polish_rounds=polish_rounds,
-                   refine_steps=refine_steps, learning_rate=learning_rate,
-                   axis_candidates=axis_candidates)
+                   refine_steps=refine_steps, learning_rate=learning_rate)
     return bc6h.encode_chunks(blocks, signed, lambda part: _encode_chunk(part, **options),
                               _pack_chunk, chunk, progress)

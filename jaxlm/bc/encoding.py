@@ -29,13 +29,12 @@ FAST_MODES = (1, 2, 3, 6, 7, 10, 11, 12, 13)
 # bc6h_modes.encode options of each quality preset (benchmarks/bc6h.py measures them):
 # fast fits mode 11 once and FAST_MODES without refits in each block's best-estimated
 # partition; default refines mode 11 (LS, polish, optax) and tries 2 partitions with one
-# refit round; both start mode 11 from 3 of its 10 axis candidates (the same RMSLE to 4
-# digits, a third of fast's mode-11 time). best searches 8 partitions, refits each mode's
-# quantized endpoints and refines mode 11 longer from all 10 candidates.
+# refit round; best searches 8 partitions, refits each mode's quantized endpoints, refines
+# mode 11 longer.
 PRESETS = {
     "fast": dict(modes=FAST_MODES, partitions=1, rounds=0, iterations=1, polish_rounds=0,
-                 refine_steps=0, axis_candidates=3),
-    "default": dict(modes=ALL_MODES, partitions=2, rounds=1, axis_candidates=3),
+                 refine_steps=0),
+    "default": dict(modes=ALL_MODES, partitions=2, rounds=1),
     "best": dict(modes=ALL_MODES, partitions=8, rounds=2, refits=1, iterations=3,
                  polish_rounds=3, refine_steps=16),
 }

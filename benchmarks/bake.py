@@ -21,11 +21,12 @@ denoised, baked end to end (every stage from loading the scene to the denoised t
 memory). Then, in the same process, the pass rates against the packet tracer's raw rate on the
 same kind of rays, alternated (--raw-repeats times, medians) so that the shared machine's load
 hits both alike: the lighting of a slice of the bake's texels (GI_SLICE texels, in 8 runs of
-consecutive ones, as the bake's chunks), then the ceilings on as many rays: for the sampled
-pass, rays leaving the texels into their hemisphere, 16 side by side from each (one round of
-a texel's samples), occlusion queries; for the indirect pass, the same rays as closest-hit
-queries for its closest-hit share and as occlusion queries (one per texel, scattered) for the
-rest, mixed in the pass's proportions. Goals: both passes at >= 60% of their ceiling; 3500²
+consecutive ones, as the bake's chunks), then the ceilings: for the sampled pass, its own rays
+on the slice (jaxlm.baker.direct.sampled_pass_rays), replayed in its order through the bare
+packet tracer; for the indirect pass, whose first rays are drawn like the sky's (the same b_k
+lobes, another stream), those rays as closest-hit queries for its closest-hit share, and for
+the rest (next events, sky escapes: occlusion rays from path vertices) occlusion rays leaving
+random texels into their hemisphere, mixed in the pass's proportions. Goals: both passes at >= 60% of their ceiling; 3500²
 (about 6.5 M texels) in <= 4 min and 8 GB, 4800² (about 12 M) in <= 8 min and 12 GB, on 2 cores.
 
 Run from the repository root (heavy; serialize with the other helpers):
@@ -51,7 +52,6 @@ from jaxlm.reference.scenes import MONASTERY_SCENE
 
 GI_SKY = {"type": "sky", "radiance": [0.35, 0.45, 0.6]}   # jaxlm.studies.bake_noise's sky
 GI_SLICE = 1 << 16       # texels of the GI rate comparison
-GI_SAMPLES_SIDE_BY_SIDE = 16   # a round's samples of one texel, traced one after another
 
 
 def gi_scene(scene_path: str, size: int):
@@ -73,33 +73,48 @@ def gi_slice(n: int, total: int = GI_SLICE, runs: int = 8):
     return np.unique(np.concatenate([np.arange(a, a + length) for a in starts]))
 
 
+def sampled_rays_of(tracer, scene, samples):
+    """The sampled pass's own rays on these samples, in its order (chunks, then rounds):
+    origin, direction (r, 3), tmax (r,) float32 (jaxlm.baker.direct.sampled_pass_rays)."""
+    import numpy as np
+
+    from jaxlm.baker.direct import SampledLights, sampled_pass_rays
+    from jaxlm.baker.lighting import NOISE_ROUNDS, PATHS_CHUNK, round_plans
+    from jaxlm.baker.plan import make_plan
+
+    plan = make_plan(scene)
+    lights = SampledLights.of(plan)
+    n, size = len(samples.position), max(1, PATHS_CHUNK // plan.samples)
+    parts = [sampled_pass_rays(tracer, p, lights, np.arange(a, min(a + size, n)),
+                               *(np.ascontiguousarray(x[a:a + size], np.float64)
+                                 for x in (samples.position, samples.normal, samples.basis)))
+             for a in range(0, n, size) for p in round_plans(plan, NOISE_ROUNDS)]
+    return tuple(np.concatenate(arrays) for arrays in zip(*parts))
+
+
 def gi_rates(scene, samples, threads: int | None, repeats: int) -> dict:
     """Pass rates on a slice of the texels and their ceilings, alternated (module docstring)."""
     from jaxlm.baker.lighting import compute_lighting
-    from jaxlm.baker.trace import Tracer, raw_ray_rate
+    from jaxlm.baker.trace import Tracer, raw_ray_rate, ray_rate
 
     tracer = Tracer(scene.vertices, scene.faces, threads=threads)
     part = samples.take(gi_slice(len(samples.position)))
+    origin, direction, tmax = sampled_rays_of(tracer, scene, part)
     runs = []
     for i in range(repeats):
         before = dict(tracer.rays)
         lighting = compute_lighting(scene, part, progress=False, tracer=tracer)
         rays = {k: v - before.get(k, 0) for k, v in tracer.rays.items()}
-        sampled = rays.get("sky", 0) + rays.get("rect", 0)
         indirect = rays.get("indirect.path", 0) + rays.get("indirect.nee", 0)
         closest = rays.get("indirect.path.closest", 0)
-
-        def ceiling(n, **kind):
-            return raw_ray_rate(tracer, n=max(n, 1 << 16), seed=i, position=part.position,
-                                normal=part.normal, packets=True, **kind)
-
-        side_by_side = ceiling(sampled, per_origin=GI_SAMPLES_SIDE_BY_SIDE)
-        closest_rate = ceiling(closest, closest=True, per_origin=GI_SAMPLES_SIDE_BY_SIDE)
-        scattered = ceiling(indirect - closest)
+        replayed = ray_rate(tracer, origin, direction, tmax, packets=True)
+        closest_rate = ray_rate(tracer, origin, direction, tmax, closest=True)
+        scattered = raw_ray_rate(tracer, n=max(indirect - closest, 1 << 16), seed=i,
+                                 position=part.position, normal=part.normal, packets=True)
         runs.append({
             "sampled": lighting.timings["sampled.rays_per_s"],
             "indirect": lighting.timings["indirect.rays_per_s"],
-            "sampled_ceiling": side_by_side,
+            "sampled_ceiling": replayed,
             "indirect_ceiling": indirect / (closest / closest_rate + (indirect - closest) / scattered),
             "closest_ceiling": closest_rate, "occlusion_ceiling": scattered})
     return {"slice_texels": len(part.position),

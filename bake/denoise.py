@@ -590,7 +590,8 @@ def denoise_lighting(lighting, samples, *, enabled: bool = True, smooth: bool = 
     """The bake's texels with their stochastic part denoised, guided by its measured noise.
 
     lighting: jaxlm.baker.lighting.Lighting (texels, delta: the exact part, stochastic: the sampled
-    part or None, both float32 (N, 30), variance (N, 30) or None: unknown, no noise guidance);
+    part or None, both float32 (N, 30), variance (N, 30) or None; None or inf anywhere (one
+    round): unknown, no noise guidance);
     samples: jaxlm.baker.types.Samples (texel_xy, atlas_size, normal, basis, optional
     extra["chart"], the chart of each sample). smooth: run `smooth_charts` (off: OIDN alone).
     noise_target: relative standard error at or below which a map is kept as sampled (None:
@@ -608,8 +609,9 @@ def denoise_lighting(lighting, samples, *, enabled: bool = True, smooth: bool = 
     if chart is None:
         chart = chart_labels(samples.texel_xy, samples.atlas_size)
     dark = ~np.any(stochastic[:, COLOUR_CHANNELS] > 0, axis=1)
-    guided = smooth and lighting.variance is not None
-    if lighting.variance is None:
+    known = lighting.variance is not None and bool(np.isfinite(lighting.variance[:, COLOUR_CHANNELS]).all())
+    guided = smooth and known
+    if not known:                            # None, or inf: one round ran
         variance = np.full(stochastic.shape, np.inf, np.float32)
     else:
         variance = lighting.variance.copy()

@@ -132,7 +132,8 @@ def test_oidn_runs_only_where_the_noise_is_unknown_or_the_smoothing_off(monkeypa
     texels = dn.denoise_lighting(guided, flat_samples(xy), progress=False)
     assert seen == [] and np.std(texels[:, COLOUR]) < np.std(stochastic[:, COLOUR]) / 3
     dn.denoise_lighting(guided, flat_samples(xy), smooth=False, progress=False)
-    unknown = lighting_of(np.zeros((n, 30)), stochastic)
-    unknown.variance = None
-    dn.denoise_lighting(unknown, flat_samples(xy), progress=False)
-    assert seen == [n, n]
+    for variance in (None, np.full((n, 30), np.inf, np.float32)):   # not measured; one round
+        unknown = lighting_of(np.zeros((n, 30)), stochastic)
+        unknown.variance = variance
+        dn.denoise_lighting(unknown, flat_samples(xy), progress=False)
+    assert seen == [n, n, n]

@@ -643,8 +643,13 @@ def denoise_lighting(lighting, samples, *, enabled: bool = True, smooth: bool = 
     denoised = _keep_quiet(denoised, stochastic, quiet)
     # a texel that none of its samples' sampled light reached (under a box, inside a wall)
     # stays black: OIDN would lend it its neighbours' light (on the Cornell box, 162 of 168
-    # such texels at 4096 samples)
+    # such texels at 4096 samples). So does each colour channel none of its samples reached:
+    # the pooled variance and the basis-free average would lend light to a lobe that faces
+    # away from it (curved Mitsuba case at 64 samples: a b0 that Mitsuba and every round see
+    # as 0 came out at 3% of the mean)
     denoised[dark] = stochastic[dark]
+    unlit = stochastic[:, COLOUR_CHANNELS] == 0
+    denoised[:, COLOUR_CHANNELS] = np.where(unlit, 0.0, denoised[:, COLOUR_CHANNELS])
     texels = combine(lighting.delta, denoised)
     after = np.where(quiet, before, relative(np.sqrt(carried.astype(np.float64)), level))
     lighting.noise = NoiseReport.of(before, after, quiet, level > 0)

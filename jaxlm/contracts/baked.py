@@ -6,6 +6,7 @@ Every command and library function that reads baked data goes through `Baked.loa
 
 from __future__ import annotations
 
+import json
 import os
 from dataclasses import dataclass, fields
 from pathlib import Path
@@ -79,6 +80,24 @@ class Baked:
     def has_mesh(self) -> bool:
         """Whether the mesh with its lightmap UVs is present (needed to render)."""
         return self.mesh_vertices is not None and self.mesh_faces is not None and self.mesh_uv is not None
+
+    def lamp_emission(self) -> dict[int, dict[str, np.ndarray | None]]:
+        """What a rect light's own faces show, per light index in mesh_light and config:
+        π·radiance float32 (3,) where the light is on in that config (a white surface lit that
+        brightly), None where it is off (the lightmap shows there). Empty without lamps."""
+        if self.mesh_light is None or not (self.mesh_light >= 0).any():
+            return {}
+        try:
+            lights = json.loads(self.scene_json)["lights"]
+        except (KeyError, TypeError, json.JSONDecodeError):
+            return {}
+        emission = {}
+        for index in np.unique(self.mesh_light[self.mesh_light >= 0]).tolist():
+            light = lights[index] if index < len(lights) else {}
+            on = "radiance" in light
+            emission[index] = {c: np.float32(np.pi) * np.asarray(light["radiance"], np.float32)
+                               if on and c in light.get("configs", CONFIGS) else None for c in CONFIGS}
+        return emission
 
     @classmethod
     def from_arrays(cls, arrays, source: str = "baked data") -> "Baked":

@@ -3,12 +3,9 @@ sharing one vertex set with the lightmap UVs as TEXCOORD_1 (and TEXCOORD_0)."""
 
 from __future__ import annotations
 
-import json
-
 import numpy as np
 
 from jaxlm.contracts.baked import Baked
-from jaxlm.contracts.channels import CONFIGS
 from jaxlm.contracts.errors import JaxlmError
 from jaxlm.exporting.glb import ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER, GlbBuilder
 
@@ -38,22 +35,10 @@ def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
 
 
 def lamp_lighting(baked: Baked) -> dict[int, dict[str, list[float] | None]]:
-    """Per rect light index in baked.mesh_light: what `jaxlm render` shows on its faces per
-    config, π·radiance where the light is on in that config, None where it is off (the
-    lightmap shows there). Empty without lamps."""
-    if baked.mesh_light is None or not (baked.mesh_light >= 0).any():
-        return {}
-    try:
-        lights = json.loads(baked.scene_json)["lights"]
-    except (KeyError, TypeError, json.JSONDecodeError):
-        return {}
-    out = {}
-    for index in np.unique(baked.mesh_light[baked.mesh_light >= 0]).tolist():
-        light = lights[index] if index < len(lights) else {}
-        on = "radiance" in light
-        out[index] = {c: (np.float32(np.pi) * np.asarray(light["radiance"], np.float32)).tolist()
-                      if on and c in light.get("configs", CONFIGS) else None for c in CONFIGS}
-    return out
+    """Baked.lamp_emission as JSON lists: what `jaxlm render` shows on each rect light's faces
+    per config (None where the lightmap shows)."""
+    return {index: {c: None if rgb is None else rgb.tolist() for c, rgb in per_config.items()}
+            for index, per_config in baked.lamp_emission().items()}
 
 
 def face_groups(baked: Baked) -> list[tuple[tuple[float, float, float], int, np.ndarray]]:

@@ -3,7 +3,6 @@ the surface normal, lamps shown as emitters, one exposure, Reinhard and sRGB."""
 
 from __future__ import annotations
 
-import json
 
 import numpy as np
 
@@ -74,22 +73,15 @@ def view_lighting(view: View, baked: Baked, texels: np.ndarray, config: str = "h
 
 def with_emitters(view: View, baked: Baked, lighting: np.ndarray, config: str) -> np.ndarray:
     """`lighting` (float32 (P, 3) of the hit pixels) with the pixels on a rect light's own
-    faces (baked mesh_light >= 0) set to π·radiance when the light is on in `config` —
-    what a white surface lit that brightly would show. Unchanged without mesh_light."""
-    if baked.mesh_light is None:
+    faces set to what they emit in `config` (Baked.lamp_emission). Unchanged without lamps."""
+    emission = baked.lamp_emission()
+    if not emission:
         return lighting
     lamp = baked.mesh_light[view.face[view.hit]]
-    if not (lamp >= 0).any():
-        return lighting
-    try:
-        lights = json.loads(baked.scene_json)["lights"]
-    except (KeyError, TypeError, json.JSONDecodeError):
-        return lighting
     out = lighting.copy()
-    for index in np.unique(lamp[lamp >= 0]):
-        light = lights[index] if index < len(lights) else {}
-        if config in light.get("configs", CONFIGS) and "radiance" in light:
-            out[lamp == index] = np.pi * np.asarray(light["radiance"], np.float32)
+    for index, per_config in emission.items():
+        if per_config[config] is not None:
+            out[lamp == index] = per_config[config]
     return out
 
 

@@ -3,8 +3,10 @@
 `install()` runs as the CLI is imported, before numpy or JAX load, so no moment of a run
 sees Python's default Ctrl-C (a traceback) or JAX's. A signal that lands where a
 KeyboardInterrupt would do harm (a garbage-collection callback or a __del__, which would
-swallow it; an import, which it would leave half-initialised) is delivered again 50 ms later; and the stop request it records keeps any output
-from being committed in the meantime.
+swallow it; an import, which it would leave half-initialised) is delivered again 50 ms later;
+and the stop request it records keeps any output from being committed in the meantime. A
+signal that lands while the run already unwinds from a stop (a redelivery, a second Ctrl-C,
+inside the removal of a temporary or the message) is only recorded.
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ from __future__ import annotations
 import gc
 import os
 import signal
+import sys
 import threading
 
 from jaxlm.contracts.interrupts import STOP_SIGNALS, clear_interrupt, forget_commits, request_interrupt
@@ -41,6 +44,8 @@ def _on_stop_signal(signum, frame) -> None:
         received.append(signum)
     if not _armed:
         return
+    if isinstance(sys.exc_info()[1], KeyboardInterrupt):
+        return   # the run already unwinds from a stop: raising again would cut its cleanup short
     if _cannot_raise_here(frame):
         threading.Timer(REDELIVER_S, os.kill, (os.getpid(), signum)).start()
         return

@@ -164,19 +164,26 @@ def packet_hit(packet, lane):
             ray_f[_U * WIDTH + lane], ray_f[_V * WIDTH + lane])
 
 
+@numba.njit(nogil=True, cache=True, inline="always")
+def _load_packet(packet, origin, direction, tfar, start, count):
+    """Rays start..start+count-1 of origin (n, 3), direction (n, 3) or (1, 3) (shared) and
+    tfar (n,) into the packet's first `count` lanes."""
+    shared = len(direction) == 1
+    for lane in range(count):
+        i = start + lane
+        d = 0 if shared else i
+        packet_set(packet, lane, origin[i, 0], origin[i, 1], origin[i, 2], direction[d, 0],
+                   direction[d, 1], direction[d, 2], tfar[i])
+
+
 @numba.njit(nogil=True, cache=True)
 def _occluded_rays(packet, origin, direction, tfar, out):
     """out (n,) bool: is each ray occluded; origin (n, 3), direction (n, 3) or (1, 3) (shared),
     tfar (n,): float32. 8 rays per packet, in order."""
     n = len(origin)
-    shared = len(direction) == 1
     for start in range(0, n, WIDTH):
         count = min(WIDTH, n - start)
-        for lane in range(count):
-            i = start + lane
-            d = 0 if shared else i
-            packet_set(packet, lane, origin[i, 0], origin[i, 1], origin[i, 2], direction[d, 0],
-                       direction[d, 1], direction[d, 2], tfar[i])
+        _load_packet(packet, origin, direction, tfar, start, count)
         packet_trace(packet, count)
         for lane in range(count):
             out[start + lane] = packet_occluded(packet, lane)
@@ -187,14 +194,9 @@ def _intersect_rays(packet, origin, direction, tfar, t, face, u, v):
     """Closest hits of n rays (arguments as in `_occluded_rays`) into t, u, v (n,) float32 and
     face (n,) int32 (-1, inf, 0, 0 on a miss). 8 rays per packet, in order."""
     n = len(origin)
-    shared = len(direction) == 1
     for start in range(0, n, WIDTH):
         count = min(WIDTH, n - start)
-        for lane in range(count):
-            i = start + lane
-            d = 0 if shared else i
-            packet_set(packet, lane, origin[i, 0], origin[i, 1], origin[i, 2], direction[d, 0],
-                       direction[d, 1], direction[d, 2], tfar[i])
+        _load_packet(packet, origin, direction, tfar, start, count)
         packet_intersect(packet, count)
         for lane in range(count):
             face[start + lane], t[start + lane], u[start + lane], v[start + lane] = \

@@ -251,6 +251,19 @@ def _alike(normal, basis, i, j):
     return cos
 
 
+@numba.njit(nogil=True, cache=True, inline="always")
+def _tap(lut, xy, width, height, i, dx, dy, dark, chart):
+    """The texel at atlas offset (dx, dy) from texel i that the 5x5 filters may read: -1 when
+    that pixel is off the atlas or empty, or its texel is dark or in another chart."""
+    x, y = xy[i, 0] + dx, xy[i, 1] + dy
+    if x < 0 or x >= width or y < 0 or y >= height:
+        return -1
+    j = lut[y * width + x]
+    if j < 0 or dark[j] or chart[j] != chart[i]:
+        return -1
+    return j
+
+
 @numba.njit(parallel=True, cache=True)
 def _atrous_level(values, var, n_guide, normal, basis, chart, dark, lut, xy, width, step, sigma,
                   power, noise_stop, out, var_out):
@@ -273,15 +286,9 @@ def _atrous_level(values, var, n_guide, normal, basis, chart, dark, lut, xy, wid
         acc_var = np.zeros(n_guide)
         total = 0.0
         for dy in range(-2, 3):
-            y = xy[i, 1] + dy * step
-            if y < 0 or y >= height:
-                continue
             for dx in range(-2, 3):
-                x = xy[i, 0] + dx * step
-                if x < 0 or x >= width:
-                    continue
-                j = lut[y * width + x]
-                if j < 0 or dark[j] or chart[j] != chart[i]:
+                j = _tap(lut, xy, width, height, i, dx * step, dy * step, dark, chart)
+                if j < 0:
                     continue
                 cos = _alike(normal, basis, i, j)
                 if cos <= 0.0:
@@ -327,15 +334,9 @@ def _pool_level(var, normal, basis, chart, dark, lut, xy, width, power, out):
         acc = np.zeros(c)
         total = 0.0
         for dy in range(-2, 3):
-            y = xy[i, 1] + dy
-            if y < 0 or y >= height:
-                continue
             for dx in range(-2, 3):
-                x = xy[i, 0] + dx
-                if x < 0 or x >= width:
-                    continue
-                j = lut[y * width + x]
-                if j < 0 or dark[j] or chart[j] != chart[i]:
+                j = _tap(lut, xy, width, height, i, dx, dy, dark, chart)
+                if j < 0:
                     continue
                 cos = _alike(normal, basis, i, j)
                 if cos <= 0.0:

@@ -6,7 +6,8 @@ KeyboardInterrupt would do harm (a garbage-collection callback or a __del__, whi
 swallow it; an import, which it would leave half-initialised) is delivered again 50 ms later;
 and the stop request it records keeps any output from being committed in the meantime. A
 signal that lands while the run already unwinds from a stop (a redelivery, a second Ctrl-C,
-inside the removal of a temporary or the message) is only recorded.
+inside the removal of a temporary or the message) is only recorded; one whose handler runs
+inside a step that holds the signals back (jaxlm.contracts.interrupts.held) waits for its end.
 """
 
 from __future__ import annotations
@@ -46,6 +47,12 @@ def _on_stop_signal(signum, frame) -> None:
         return
     if isinstance(sys.exc_info()[1], KeyboardInterrupt):
         return   # the run already unwinds from a stop: raising again would cut its cleanup short
+    if signum in signal.pthread_sigmask(signal.SIG_BLOCK, []):
+        # inside a held() step (a rename into place and its record): the signal came just
+        # before the block, and Python runs its handler late. Pending again, it is delivered
+        # when the step ends.
+        os.kill(os.getpid(), signum)
+        return
     if _cannot_raise_here(frame):
         threading.Timer(REDELIVER_S, os.kill, (os.getpid(), signum)).start()
         return

@@ -5,16 +5,19 @@ import signal
 import pytest
 
 from jaxlm.cli import stops
-from jaxlm.contracts.interrupts import clear_interrupt
+from jaxlm.contracts.interrupts import STOP_SIGNALS, clear_interrupt, held
 
 
 @pytest.fixture
 def armed():
+    handlers = {sig: signal.getsignal(sig) for sig in STOP_SIGNALS}
     stops.begin()
     yield
     stops.finish(exiting=False)
     stops.received.clear()
     clear_interrupt()
+    for sig, handler in handlers.items():
+        signal.signal(sig, handler)
 
 
 def test_a_stop_raises_keyboard_interrupt(armed):
@@ -34,3 +37,15 @@ def test_a_stop_while_the_run_unwinds_is_only_recorded(armed):
             stops._on_stop_signal(signal.SIGTERM, None)   # returns: the cleanup goes on
             cleaned.append(True)
     assert cleaned and stops.received == [signal.SIGINT, signal.SIGTERM] and stops.exit_code() == 130
+
+
+def test_a_stop_whose_handler_runs_inside_a_held_step_waits_for_its_end(armed):
+    """Python runs a handler late: a signal that came just before held() blocked it can be
+    handled inside the step, between a rename into place and its record (seen in CI: the
+    output replaced, the run reporting 'no output written')."""
+    steps = []
+    with pytest.raises(KeyboardInterrupt):
+        with held():
+            stops._on_stop_signal(signal.SIGTERM, None)   # as if it had come before the block
+            steps.append("renamed and recorded")
+    assert steps == ["renamed and recorded"] and stops.exit_code() == 128 + signal.SIGTERM

@@ -70,29 +70,32 @@ def test_sampled_rays_follow_the_plan_rule():
     assert "indirect.path" not in result.rays
 
 
-def test_a_stop_request_ends_a_gi_pass_within_a_second():
-    import threading
+def test_a_stop_request_ends_a_gi_pass_within_a_second(monkeypatch):
     import time
 
     import pytest
 
     from jaxlm.contracts.interrupts import clear_interrupt, request_interrupt
 
-    samples = grid_samples(128)                    # 16,384 texels x 256 paths: many seconds
+    # the stop is asked from inside the indirect pass's first work item, so the test does not
+    # depend on how fast this machine traces: 128 work items follow it, at most 2 per thread
+    # of them already queued
+    samples = grid_samples(128)                    # 16,384 texels x 256 paths, 128 texels an item
     scene = _gi_scene(bounces=2, samples=256)
     asked = []
+    indirect_chunk = lighting.indirect_chunk
 
-    def stop():
-        asked.append(time.perf_counter())
-        request_interrupt()
+    def first_item_asks_to_stop(*args, **kwargs):
+        if not asked:
+            asked.append(time.perf_counter())
+            request_interrupt()
+        return indirect_chunk(*args, **kwargs)
 
-    timer = threading.Timer(1.0, stop)
-    timer.start()
+    monkeypatch.setattr(lighting, "indirect_chunk", first_item_asks_to_stop)
     try:
         with pytest.raises(KeyboardInterrupt):
             compute_lighting(scene, samples, progress=False, threads=2)
         stopped = time.perf_counter()
     finally:
-        timer.cancel()
         clear_interrupt()
     assert asked and stopped - asked[0] < 1.0

@@ -59,7 +59,7 @@ left nearly as noisy as it came: there is nothing around it in the atlas to aver
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 
 import numba
 import numpy as np
@@ -383,12 +383,19 @@ def pool_variance(variance: np.ndarray, lit: np.ndarray, normal: np.ndarray, cha
     return np.maximum(out, var).astype(np.float32)
 
 
+def chart_sizes(chart: np.ndarray) -> np.ndarray:
+    """int64 (N,) the number of texels in each texel's chart; chart: int (N,) any labels."""
+    _, chart_index, count = np.unique(chart, return_inverse=True, return_counts=True)
+    return count[chart_index.reshape(-1)]
+
+
 def smooth_charts(values: np.ndarray, n_guide: int, normal: np.ndarray, chart: np.ndarray,
                   texel_xy: np.ndarray, atlas_size, *, variance: np.ndarray | None = None,
                   basis: np.ndarray | None = None, levels: int = SMOOTH_LEVELS,
                   sigma: float = SMOOTH_SIGMA, decay: float = SMOOTH_DECAY,
                   power: float = SMOOTH_NORMAL_POWER, noise_stop: float = NOISE_STOP,
-                  small_chart: int = SMALL_CHART) -> tuple[np.ndarray, np.ndarray]:
+                  small_chart: int = SMALL_CHART,
+                  chart_size: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Edge-aware smoothing within charts (an edge-avoiding a-trous wavelet filter, Dammertz
     et al. 2010): what OIDN leaves, ~1.5% noise at 64 samples, is still far above the merge
     rule's 1%, and lighting that is smooth in truth should come out smooth enough to merge.
@@ -401,7 +408,9 @@ def smooth_charts(values: np.ndarray, n_guide: int, normal: np.ndarray, chart: n
     Returns (float32 (N, C) smoothed values, float32 (N, n_guide) the variance carried
     through the levels). Every result is a convex combination of texels of its own chart
     (no leaks across charts, no new extremes); texels whose guide maps are all 0 (no sampled
-    light) or whose chart has fewer than small_chart texels neither change nor contribute.
+    light) or whose chart has fewer than small_chart texels neither change nor contribute
+    (chart_size: int (N,) the texel count of each texel's chart; None: counted from chart, which
+    is right only when values hold the whole atlas).
     The range stop compares each map's RGB sum against the noise, |g_i - g_j| against
     noise_stop·sqrt(var_i + var_j) with the variance carried through the levels (as SVGF does),
     so a contact shadow or a light's edge stays sharp while differences at the noise level are
@@ -413,8 +422,9 @@ def smooth_charts(values: np.ndarray, n_guide: int, normal: np.ndarray, chart: n
     width = int(atlas_size[0])
     v = np.array(values, np.float32)                 # a private copy: the levels swap buffers
     chart = np.ascontiguousarray(chart, np.int64)
-    _, chart_index, chart_size = np.unique(chart, return_inverse=True, return_counts=True)
-    dark = ~np.any(v[:, :3 * n_guide] > 0, axis=1) | (chart_size[chart_index.reshape(-1)] < small_chart)
+    if chart_size is None:
+        chart_size = chart_sizes(chart)
+    dark = ~np.any(v[:, :3 * n_guide] > 0, axis=1) | (chart_size < small_chart)
     normal = np.ascontiguousarray(normal, np.float64)
     if basis is None:                                # every texel's basis: the stop never acts
         basis = np.broadcast_to(np.eye(3), (len(v), 3, 3))
@@ -470,7 +480,16 @@ def basis_bound(s: np.ndarray, g: np.ndarray, u: np.ndarray, n: np.ndarray) -> n
     return s[:, None, :] + np.einsum("ncx,nkx->nkc", g, u)
 
 
+def distinct_configs(stochastic: np.ndarray) -> list[str]:
+    """The configs (CONFIGS order) whose columns of stochastic (N, 30) differ from every earlier
+    one's (hq and lq often share their sampled light): the first always."""
+    first = CONFIGS[0]
+    return [first] + [c for c in CONFIGS[1:]
+                      if not np.array_equal(stochastic[:, config_columns(c)], stochastic[:, config_columns(first)])]
+
+
 def _smooth_stochastic(stochastic: np.ndarray, variance: np.ndarray, samples, chart: np.ndarray,
+                       chart_size: np.ndarray, distinct: list[str],
                        small_chart: int) -> tuple[np.ndarray, np.ndarray]:
     """smooth_charts on a bake's sampled part (N, 30) float32, once per distinct config: its dom
     maps, its b maps in `basis_free` form (so that texels whose RNM bases turn against each
@@ -479,12 +498,12 @@ def _smooth_stochastic(stochastic: np.ndarray, variance: np.ndarray, samples, ch
     much as its light, then renormalised); guided by dom and s and their noise variance (from
     the per-channel variance (N, 30); s's as if its three lobes' noise were fully correlated:
     they share their rays). samples: jaxlm.baker.types.Samples (normal, basis, texel_xy,
-    atlas_size); chart: int (N,); small_chart: charts of fewer texels are left alone. Returns
+    atlas_size); chart: int (N,); chart_size: int (N,) its chart's texels in the whole atlas;
+    distinct: `distinct_configs` of the whole atlas (the others copy the first's result);
+    small_chart: charts of fewer texels are left alone. Returns
     float32 (N, 30) and the variance of each colour map's RGB sum carried through the
     smoothing, float32 (N, 8) (maps as in `map_stderr`; a b map's scaled as its s)."""
     first = CONFIGS[0]
-    distinct = [first] + [c for c in CONFIGS[1:]
-                          if not np.array_equal(stochastic[:, config_columns(c)], stochastic[:, config_columns(first)])]
     u, n = basis_tangents(samples.basis)
     map_var = map_stderr(variance) ** 2                 # (N, 4 per config)
     guides, rest, guide_var = [], [], []
@@ -498,7 +517,8 @@ def _smooth_stochastic(stochastic: np.ndarray, variance: np.ndarray, samples, ch
         guide_var += [own[:, 0], np.sqrt(own[:, 1:]).mean(axis=1) ** 2]
     smoothed, carried = smooth_charts(np.concatenate(guides + rest, axis=1), len(guides), samples.normal,
                                       chart, samples.texel_xy, samples.atlas_size,
-                                      variance=np.stack(guide_var, axis=1), small_chart=small_chart)
+                                      variance=np.stack(guide_var, axis=1), small_chart=small_chart,
+                                      chart_size=chart_size)
     out = stochastic.copy()
     out_var = np.empty((len(out), 4 * len(CONFIGS)), np.float32)
     for k, c in enumerate(distinct):
@@ -586,8 +606,24 @@ class NoiseReport:
                 for name, b, a, k in zip(self.maps, self.before, self.after, self.kept)]
 
 
+BAND_TEXELS = 1 << 19   # texels per band of atlas rows the denoiser works on (plus its halo)
+# Rows beyond a band that its results read: the variance pooling's 5x5 (2 rows), then the
+# a-trous levels' 5x5 taps 1, 2, 4, ... rows apart (2 (2^L - 1) rows)
+HALO_ROWS = 2 + 2 * (2 ** SMOOTH_LEVELS - 1)
+
+
+def row_bands(texel_y: np.ndarray, height: int, band_texels: int) -> list[tuple[int, int]]:
+    """Consecutive atlas row ranges [y0, y1) covering 0..height, each holding about band_texels
+    of the samples (at least one row each; texel_y: int (N,) each sample's row)."""
+    count = np.cumsum(np.bincount(texel_y, minlength=height))
+    cuts = np.searchsorted(count, np.arange(band_texels, count[-1], band_texels), side="right")
+    edges = np.unique(np.r_[0, np.minimum(cuts, height), height])
+    return list(zip(edges[:-1].tolist(), edges[1:].tolist()))
+
+
 def denoise_lighting(lighting, samples, *, enabled: bool = True, smooth: bool = True,
-                     progress: bool = True, noise_target: float | None = None) -> np.ndarray:
+                     progress: bool = True, noise_target: float | None = None,
+                     band_texels: int = BAND_TEXELS) -> np.ndarray:
     """The bake's texels with their stochastic part denoised, guided by its measured noise.
 
     lighting: jaxlm.baker.lighting.Lighting (texels, delta: the exact part, stochastic: the sampled
@@ -601,6 +637,11 @@ def denoise_lighting(lighting, samples, *, enabled: bool = True, smooth: bool = 
     records timings["denoise"] (with its parts "denoise.noise": the pooled variance,
     "denoise.oidn" when OIDN ran, "denoise.smooth") and
     lighting.noise (a NoiseReport).
+
+    Memory: the pooling and smoothing run on bands of band_texels texels' atlas rows, each with
+    HALO_ROWS rows above and below (everything a band's results read), so their working memory
+    does not grow with the atlas, and the result is the same bytes whatever band_texels (tested).
+    OIDN, where it runs, sees the whole atlas (`denoise_atlas`).
     """
     stochastic = lighting.stochastic
     if not enabled or stochastic is None or not np.any(stochastic[:, COLOUR_CHANNELS]):
@@ -609,38 +650,102 @@ def denoise_lighting(lighting, samples, *, enabled: bool = True, smooth: bool = 
     chart = samples.extra.get("chart")
     if chart is None:
         chart = chart_labels(samples.texel_xy, samples.atlas_size)
-    dark = ~np.any(stochastic[:, COLOUR_CHANNELS] > 0, axis=1)
     known = lighting.variance is not None and bool(np.isfinite(lighting.variance[:, COLOUR_CHANNELS]).all())
     guided = smooth and known
-    if not known:                            # None, or inf: one round ran
-        variance = np.full(stochastic.shape, np.inf, np.float32)
-    else:
-        variance = lighting.variance.copy()
-        variance[:, COLOUR_CHANNELS] = pool_variance(variance[:, COLOUR_CHANNELS], ~dark, samples.normal,
-                                                     chart, samples.texel_xy, samples.atlas_size,
-                                                     basis=samples.basis)
     # OIDN only where the noise-guided smoothing cannot run (noise unknown, or smoothing off):
     # before that smoothing, on the curved Mitsuba case at 64 samples, it raised the objects'
     # p90 error from 18.5% to 20.8%, and on the cluttered case's charts of 4-7 texels from
     # 26% (raw) to 42%
-    denoised = stochastic.copy()
-    lighting.timings["denoise.noise"] = time.perf_counter() - t0
+    oidn = None
     if not guided:
         t1 = time.perf_counter()
-        denoised[:, COLOUR_CHANNELS] = denoise_atlas(stochastic[:, COLOUR_CHANNELS], samples.texel_xy,
-                                                     samples.atlas_size, chart, progress=progress)
-        denoised = clamp_to_noise(denoised, stochastic, variance)
+        oidn = stochastic.copy()
+        oidn[:, COLOUR_CHANNELS] = denoise_atlas(stochastic[:, COLOUR_CHANNELS], samples.texel_xy,
+                                                 samples.atlas_size, chart, progress=progress)
         lighting.timings["denoise.oidn"] = time.perf_counter() - t1
-    carried = map_stderr(variance) ** 2
+    job = _Job(lighting, samples, np.asarray(chart), chart_sizes(chart) if smooth else None,
+               distinct_configs(stochastic if oidn is None else oidn), oidn, known, guided, smooth,
+               KEEP_REL_SE if noise_target is None else noise_target)
+    n = len(stochastic)
+    texels = np.empty_like(stochastic)
+    before, after = np.empty((n, 8)), np.empty((n, 8))
+    quiet, lit = np.empty((n, 8), bool), np.empty((n, 8), bool)
+    y = np.asarray(samples.texel_xy[:, 1], np.int64)
+    by_row = np.argsort(y, kind="stable")
+    row_start = np.searchsorted(y[by_row], np.arange(samples.atlas_size[1] + 1))
+    halo = HALO_ROWS if smooth else 2
+    bands = row_bands(y, int(samples.atlas_size[1]), band_texels)
+    for y0, y1 in tqdm(bands, desc="denoise", unit="band", disable=None if progress and len(bands) > 1 else True):
+        lo, hi = max(y0 - halo, 0), min(y1 + halo, int(samples.atlas_size[1]))
+        idx = np.sort(by_row[row_start[lo]:row_start[hi]])
+        core = (y[idx] >= y0) & (y[idx] < y1)
+        band = _denoise_band(job, idx, lo, hi - lo)
+        rows = idx[core]
+        for into, part in zip((texels, before, after, quiet, lit), band):
+            into[rows] = part[core]
+    lighting.timings["denoise.noise"] = job.timings["noise"]
     if smooth:
+        lighting.timings["denoise.smooth"] = job.timings["smooth"]
+    if oidn is not None:
+        lighting.timings["denoise.oidn"] += job.timings["oidn_clamp"]
+    lighting.noise = NoiseReport.of(before, after, quiet, lit)
+    lighting.timings["denoise"] = time.perf_counter() - t0
+    return texels
+
+
+@dataclass
+class _Job:
+    """What every band of one `denoise_lighting` call shares (its arguments, and the decisions
+    taken on the whole atlas: chart sizes, distinct configs, OIDN's result (N, 30) or None),
+    and the seconds its bands spent per part."""
+
+    lighting: object
+    samples: object
+    chart: np.ndarray
+    chart_size: np.ndarray | None
+    distinct: list[str]
+    oidn: np.ndarray | None
+    known: bool
+    guided: bool
+    smooth: bool
+    noise_target: float
+    timings: dict[str, float] = field(default_factory=lambda: {"noise": 0.0, "smooth": 0.0, "oidn_clamp": 0.0})
+
+
+def _denoise_band(job: _Job, idx: np.ndarray, row0: int, rows: int):
+    """`denoise_lighting`'s per-texel work on the samples idx (m,) int64, which lie in atlas rows
+    row0 .. row0 + rows - 1 (a band and its halo): returns texels float32 (m, 30), the relative
+    standard errors before and after float64 (m, 8), quiet and lit bool (m, 8) (`NoiseReport.of`).
+    Right for the texels at least HALO_ROWS rows inside the band's edges (or the atlas's)."""
+    lighting, t0 = job.lighting, time.perf_counter()
+    stochastic, delta = lighting.stochastic[idx], lighting.delta[idx]
+    xy = np.asarray(job.samples.texel_xy[idx], np.int64) - np.array([0, row0])
+    samples = replace(job.samples.take(idx), texel_xy=xy, atlas_size=(int(job.samples.atlas_size[0]), rows))
+    chart = job.chart[idx]
+    dark = ~np.any(stochastic[:, COLOUR_CHANNELS] > 0, axis=1)
+    if not job.known:                        # None, or inf: one round ran
+        variance = np.full(stochastic.shape, np.inf, np.float32)
+    else:
+        variance = lighting.variance[idx]
+        variance[:, COLOUR_CHANNELS] = pool_variance(variance[:, COLOUR_CHANNELS], ~dark, samples.normal,
+                                                     chart, xy, samples.atlas_size, basis=samples.basis)
+    job.timings["noise"] += time.perf_counter() - t0
+    if job.oidn is None:
+        denoised = stochastic.copy()
+    else:
         t1 = time.perf_counter()
-        denoised, carried = _smooth_stochastic(denoised, variance, samples, chart,
-                                               small_chart=2 if guided else SMALL_CHART)
+        denoised = clamp_to_noise(job.oidn[idx], stochastic, variance)
+        job.timings["oidn_clamp"] += time.perf_counter() - t1
+    carried = map_stderr(variance) ** 2
+    if job.smooth:
+        t1 = time.perf_counter()
+        denoised, carried = _smooth_stochastic(denoised, variance, samples, chart, job.chart_size[idx],
+                                               job.distinct, small_chart=2 if job.guided else SMALL_CHART)
         denoised = clamp_to_noise(denoised, stochastic, variance)
-        lighting.timings["denoise.smooth"] = time.perf_counter() - t1
-    level = map_level(lighting.delta.astype(np.float64) + stochastic)   # the texel's light
+        job.timings["smooth"] += time.perf_counter() - t1
+    level = map_level(delta.astype(np.float64) + stochastic)   # the texel's light
     before = relative(map_stderr(variance), level)
-    quiet = before <= (KEEP_REL_SE if noise_target is None else noise_target)
+    quiet = before <= job.noise_target
     denoised = _keep_quiet(denoised, stochastic, quiet)
     # a texel that none of its samples' sampled light reached (under a box, inside a wall)
     # stays black: OIDN would lend it its neighbours' light (on the Cornell box, 162 of 168
@@ -651,8 +756,5 @@ def denoise_lighting(lighting, samples, *, enabled: bool = True, smooth: bool = 
     denoised[dark] = stochastic[dark]
     unlit = stochastic[:, COLOUR_CHANNELS] == 0
     denoised[:, COLOUR_CHANNELS] = np.where(unlit, 0.0, denoised[:, COLOUR_CHANNELS])
-    texels = combine(lighting.delta, denoised)
     after = np.where(quiet, before, relative(np.sqrt(carried.astype(np.float64)), level))
-    lighting.noise = NoiseReport.of(before, after, quiet, level > 0)
-    lighting.timings["denoise"] = time.perf_counter() - t0
-    return texels
+    return combine(delta, denoised), before, after, quiet, level > 0

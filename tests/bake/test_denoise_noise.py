@@ -1,6 +1,8 @@
 """Noise-guided denoising (issue 15): the lighting stage's per-texel noise estimate, the
 denoiser's clamps and kept maps, the noise report, and the same bytes on any thread count."""
 
+import dataclasses
+
 import numba
 import numpy as np
 import pytest
@@ -13,13 +15,13 @@ from test_denoise import atlas, flat_samples, lighting_of, mc_noise
 COLOUR = [c for c, name in enumerate(CHANNELS) if ".dir." not in name]
 
 
-def curved_bake(threads=None, **settings):
-    """bake_scene of jaxlm.reference.cases' curved-object scene at resolution 40."""
+def curved_bake(threads=None, resolution=40, **settings):
+    """bake_scene of jaxlm.reference.cases' curved-object scene (at resolution 40)."""
     from jaxlm.baker.bake import bake_scene
     from jaxlm.baker.scene import scene_from_dict
     from jaxlm.reference.cases import curved
 
-    d, base = curved(resolution=40, samples=64, **settings)
+    d, base = curved(resolution=resolution, samples=64, **settings)
     return bake_scene(scene_from_dict(d, base), progress=False, log=None, threads=threads)
 
 
@@ -137,3 +139,39 @@ def test_oidn_runs_only_where_the_noise_is_unknown_or_the_smoothing_off(monkeypa
         unknown.variance = variance
         dn.denoise_lighting(unknown, flat_samples(xy), progress=False)
     assert seen == [n, n, n]
+
+
+def test_atlas_row_bands_cover_every_row_once_with_about_the_asked_texels():
+    y = np.repeat(np.arange(10), [5, 0, 7, 1, 1, 9, 0, 0, 3, 4])
+    bands = dn.row_bands(y, 12, 8)
+    assert bands[0][0] == 0 and bands[-1][1] == 12
+    assert all(a[1] == b[0] and a[0] < a[1] for a, b in zip(bands, bands[1:]))
+    counts = [np.count_nonzero((y >= y0) & (y < y1)) for y0, y1 in bands]
+    assert sum(counts) == len(y) and len(bands) >= 3 and max(counts) <= 8 + 9
+    assert dn.row_bands(y, 12, 1000) == [(0, 12)]
+
+
+@pytest.fixture(scope="module")
+def curved_96():
+    """The curved-object scene at resolution 96 (96 atlas rows: 3 halos), not denoised."""
+    return curved_bake(resolution=96, denoise=False)
+
+
+@pytest.mark.parametrize("smooth, variance", [(True, "measured"), (True, "one round"), (False, "measured")])
+def test_denoising_in_bands_of_rows_gives_the_same_bytes_as_the_whole_atlas(curved_96, smooth, variance,
+                                                                            monkeypatch):
+    lighting, samples = curved_96.lighting, curved_96.samples
+    lighting = dataclasses.replace(lighting, variance=np.full_like(lighting.variance, np.inf)
+                                   if variance == "one round" else lighting.variance)
+    whole = dn.denoise_lighting(lighting, samples, smooth=smooth, progress=False, band_texels=1 << 30)
+    report = lighting.noise.table()
+    band = len(samples.texel_xy) // 12
+    assert len(dn.row_bands(samples.texel_xy[:, 1], int(samples.atlas_size[1]), band)) >= 8
+    banded = dn.denoise_lighting(lighting, samples, smooth=smooth, progress=False, band_texels=band)
+    assert banded.tobytes() == whole.tobytes()
+    assert not np.array_equal(whole, lighting.texels)                          # it did denoise
+    np.testing.assert_array_equal(lighting.noise.table(), report)
+    if smooth:                                    # the halo is needed: half of it is not enough
+        monkeypatch.setattr(dn, "HALO_ROWS", dn.HALO_ROWS // 2)
+        short = dn.denoise_lighting(lighting, samples, smooth=smooth, progress=False, band_texels=band)
+        assert short.tobytes() != whole.tobytes()

@@ -149,19 +149,25 @@ def _pick_texels(palette, target):
     return index, best
 
 
-def _pick(palette, target):
-    """`_pick_texels` with the error summed per block: index (16,B), error (B,)."""
+def _weighted(err, texel_weight):
+    """Squared errors (..., 16, B) times the texels' weights (16,B); unchanged for None."""
+    return err if texel_weight is None else err * texel_weight
+
+
+def _pick(palette, target, texel_weight=None):
+    """`_pick_texels` with the error summed per block: index (16,B), error (B,), each texel's
+    error times its weight (float32 (16,B); None: every texel 1)."""
     index, err = _pick_texels(palette, target)
-    return index, err.sum(axis=0)
+    return index, _weighted(err, texel_weight).sum(axis=0)
 
 
-def _texel_error(q0, q1, index, target, signed, metric, bits=10, weights=_W4):
+def _texel_error(q0, q1, index, target, signed, metric, bits=10, weights=_W4, texel_weight=None):
     """Per-channel squared error of `bits`-bit endpoints (3,B) with fixed indices (16,B)
-    into `weights`: (3,B)."""
+    into `weights`, each texel's times its weight (16,B) (None: 1): (3,B)."""
     u0 = _unquantize(q0, signed, bits)[:, None]
     u1 = _unquantize(q1, signed, bits)[:, None]
     value = _decoded(u0, u1, weights[index][None], signed)
-    return jnp.sum((_metric(value, metric) - target) ** 2, axis=1)
+    return jnp.sum(_weighted((_metric(value, metric) - target) ** 2, texel_weight), axis=1)
 
 
 # ---------------------------------------------------------------- fitting
@@ -228,12 +234,13 @@ def _least_squares(interp, weight, t, e0, e1):
 
 
 def _secant_weights(q0, q1, index, target, interp, tangent, signed, metric, bits=10,
-                    weights=_W4):
+                    weights=_W4, texel_weight=None):
     """LS weights (3,16,B) from the metric's secant slope between each texel's target and
     its current decoded value (the squared metric change per unit of the interpolation
     scale). The tangent at the target (`tangent`) is far too small for dark texels, whose
     value grows exponentially along the scale; the secant sees the error actually made.
-    Endpoints (3,B) have `bits` bits, indices (16,B) pick from `weights`.
+    Endpoints (3,B) have `bits` bits, indices (16,B) pick from `weights`; texel_weight
+    (16,B) (None: 1) scales each texel's (a block of zero weights keeps its endpoints).
     """
     u0 = _unquantize(q0, signed, bits)[:, None]
     u1 = _unquantize(q1, signed, bits)[:, None]
@@ -244,7 +251,10 @@ def _secant_weights(q0, q1, index, target, interp, tangent, signed, metric, bits
     far = jnp.abs(du) > 64.0   # closer than one 10-bit step: the tangent is accurate
     secant = jnp.where(far, (dm / jnp.where(far, du, 1.0)) ** 2, 0.0)
     weight = jnp.maximum(secant, tangent)
-    return weight / jnp.max(weight, axis=1, keepdims=True)
+    if texel_weight is None:
+        return weight / jnp.max(weight, axis=1, keepdims=True)
+    weight = weight * texel_weight
+    return weight / jnp.maximum(jnp.max(weight, axis=1, keepdims=True), 1e-30)
 
 
 def _keep_better(best, cand):
@@ -256,11 +266,12 @@ def _keep_better(best, cand):
 _NEIGHBOURS = tuple((d0, d1) for d0 in (-1, 0, 1) for d1 in (-1, 0, 1))
 
 
-def _polish(q0, q1, index, target, signed, metric, bits=10, weights=_W4, limit=None):
+def _polish(q0, q1, index, target, signed, metric, bits=10, weights=_W4, limit=None,
+            texel_weight=None):
     """Exact search over each channel's endpoint pairs within ±1, indices fixed.
 
     Endpoints (3,B) of `bits` bits; `limit` (None, or int (3,1)): the largest |q1 − q0| a
-    delta-coded mode stores, per channel. A lax.scan over the 9 pairs: unrolled, XLA's
+    delta-coded mode stores, per channel; texel_weight (16,B) or None as in `_pick`. A lax.scan over the 9 pairs: unrolled, XLA's
     fusion makes it 5x slower on CPU.
     """
     top = _qmax(signed, bits)
@@ -270,7 +281,7 @@ def _polish(q0, q1, index, target, signed, metric, bits=10, weights=_W4, limit=N
         best_err, best0, best1 = carry
         c0 = jnp.clip(q0 + delta[0], lo, hi)
         c1 = jnp.clip(q1 + delta[1], lo, hi)
-        err = _texel_error(c0, c1, index, target, signed, metric, bits, weights)
+        err = _texel_error(c0, c1, index, target, signed, metric, bits, weights, texel_weight)
         better = err < best_err
         if limit is not None:
             better &= jnp.abs(c1 - c0) <= limit
@@ -304,31 +315,41 @@ def _surrogate(e0, e1, index, signed):
     return smooth + jax.lax.stop_gradient(exact - smooth)
 
 
-def _refine(e0, e1, target, signed, metric, steps, learning_rate):
-    """optax Adam on the surrogate; indices re-chosen (hard, no gradient) every step."""
+def _scored(e0, e1, target, signed, metric, texel_weight=None):
+    """Continuous endpoints (3,B) quantized and scored exactly: (q0, q1, index, err (B,))."""
+    q0, q1 = _quantize(e0, signed), _quantize(e1, signed)
+    index, err = _pick(_palette_metric(q0, q1, signed, metric), target, texel_weight)
+    return q0, q1, index, err
+
+
+def _refine(best, target, signed, metric, steps, learning_rate, texel_weight=None):
+    """optax Adam on the surrogate from the endpoints of `best` (q0, q1, index, err: B last);
+    indices re-chosen (hard, no gradient) every step. Every step's endpoints are scored
+    exactly and each block keeps its best, so the result is never worse than `best`."""
     opt = optax.adam(learning_rate)
-    params = jnp.stack([e0, e1])
+    params = jnp.stack([_unquantize(best[0], signed), _unquantize(best[1], signed)]).astype(jnp.float32)
 
     def loss(p, index):
         value = _surrogate(p[0], p[1], index, signed)
-        return jnp.sum((_metric(value, metric) - target) ** 2)
+        return jnp.sum(_weighted((_metric(value, metric) - target) ** 2, texel_weight))
 
     def step(carry, _):
-        p, state = carry
-        q0, q1 = _quantize(p[0], signed), _quantize(p[1], signed)
-        index, _ = _pick(_palette_metric(q0, q1, signed, metric), target)
-        grad = jax.grad(loss)(p, index)
+        p, state, kept = carry
+        cand = _scored(p[0], p[1], target, signed, metric, texel_weight)
+        grad = jax.grad(loss)(p, cand[2])
         updates, state = opt.update(grad, state, p)
-        return (optax.apply_updates(p, updates), state), None
+        return (optax.apply_updates(p, updates), state, _keep_better(kept, cand)), None
 
-    (params, _), _ = jax.lax.scan(step, (params, opt.init(params)), None, length=steps)
-    return params[0], params[1]
+    (params, _, kept), _ = jax.lax.scan(step, (params, opt.init(params), best), None, length=steps)
+    return _keep_better(kept, _scored(params[0], params[1], target, signed, metric, texel_weight))
 
 
 # ---------------------------------------------------------------- per-chunk encoder
 
-def mode11_fit(x, *, signed, metric, iterations, polish_rounds, refine_steps, learning_rate):
-    """The mode-11 fit of sanitized blocks float32 (3,16,B) (traced inside a jit).
+def mode11_fit(x, *, signed, metric, iterations, polish_rounds, refine_steps, learning_rate,
+               texel_weight=None):
+    """The mode-11 fit of sanitized blocks float32 (3,16,B) (traced inside a jit), each
+    texel's squared error times texel_weight float32 (16,B) (None: every texel 1).
 
     Returns the targets (target, interp, tangent: `_targets`) and the best (q0, q1 int32
     (3,B), index int32 (16,B), err float32 (B,)); indices not yet flipped for texel 0.
@@ -337,9 +358,7 @@ def mode11_fit(x, *, signed, metric, iterations, polish_rounds, refine_steps, le
     mean, axis, lo, hi = _principal_axis(interp)
 
     def scored(e0, e1):
-        q0, q1 = _quantize(e0, signed), _quantize(e1, signed)
-        index, err = _pick(_palette_metric(q0, q1, signed, metric), target)
-        return q0, q1, index, err
+        return _scored(e0, e1, target, signed, metric, texel_weight)
 
     def improve(state, c0, c1):
         """Keep the candidate endpoints (continuous c0, c1) where they score better."""
@@ -360,30 +379,38 @@ def mode11_fit(x, *, signed, metric, iterations, polish_rounds, refine_steps, le
                             (starts0[1:], starts1[1:]))
     for _ in range(iterations):
         best, e0, e1 = state
-        weight = _secant_weights(*best[:3], target, interp, tangent, signed, metric)
+        weight = _secant_weights(*best[:3], target, interp, tangent, signed, metric,
+                                 texel_weight=texel_weight)
         state = improve(state, *_least_squares(interp, weight, _W4[best[2]] / 64.0, e0, e1))
     best = state[0]
     if refine_steps:
-        # Start from the best so far, on the continuous scale.
-        e0 = _unquantize(best[0], signed).astype(jnp.float32)
-        e1 = _unquantize(best[1], signed).astype(jnp.float32)
-        e0, e1 = _refine(e0, e1, target, signed, metric, refine_steps, learning_rate)
-        best = _keep_better(best, scored(e0, e1))
-    for _ in range(polish_rounds):
-        q0, q1 = _polish(best[0], best[1], best[2], target, signed, metric)
-        index, err = _pick(_palette_metric(q0, q1, signed, metric), target)
+        best = _refine(best, target, signed, metric, refine_steps, learning_rate, texel_weight)
+    return (target, interp, tangent), polished(best, target, signed, metric, polish_rounds,
+                                               texel_weight)
+
+
+def polished(best, target, signed, metric, rounds, texel_weight=None):
+    """`rounds` of `_polish` then a fresh index choice, each block keeping its best of
+    (q0, q1, index, err) (B last); mode-11 endpoints."""
+    for _ in range(rounds):
+        q0, q1 = _polish(best[0], best[1], best[2], target, signed, metric,
+                         texel_weight=texel_weight)
+        index, err = _pick(_palette_metric(q0, q1, signed, metric), target, texel_weight)
         best = _keep_better(best, (q0, q1, index, err))
-    return (target, interp, tangent), best
+    return best
 
 
 @partial(jax.jit, static_argnames=("signed", "metric", "iterations", "polish_rounds",
                                    "refine_steps", "learning_rate"))
-def _encode_chunk(x, **options):
-    """Sanitized blocks float32 (3,16,B) → mode-11 endpoints int32 (3,B) ×2, indices (16,B).
+def _encode_chunk(x, texel_weight=None, **options):
+    """Sanitized blocks float32 (3,16,B) (texel weights (16,B) or None) → mode-11 endpoints
+    int32 (3,B) ×2, indices (16,B) (`anchored`)."""
+    return anchored(*mode11_fit(x, texel_weight=texel_weight, **options)[1][:3])
 
-    The first texel's index is < 8 (its top bit is implicit), swapping endpoints if needed.
-    """
-    q0, q1, index, _ = mode11_fit(x, **options)[1]
+
+def anchored(q0, q1, index):
+    """Mode-11 endpoints (3,B) ×2 and indices (16,B) with the first texel's index < 8 (its
+    top bit is implicit), swapping the endpoints where needed: the same block."""
     flip = index[0] >= 8
     return (jnp.where(flip, q1, q0), jnp.where(flip, q0, q1),
             jnp.where(flip, 15 - index, index))
@@ -407,9 +434,28 @@ def pack_mode11(q0: np.ndarray, q1: np.ndarray, index: np.ndarray) -> np.ndarray
     return np.stack([lo, hi], axis=1).astype("<u8").view(np.uint8).reshape(-1, 16)
 
 
+def unpack_mode11(data: np.ndarray, signed: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Inverse of `pack_mode11`: uint8 (B,16) mode-11 blocks → q0, q1 int32 (B,3) (sign
+    extended if signed), index int32 (B,16). JaxlmError if a block is of another mode."""
+    words = np.ascontiguousarray(np.asarray(data, np.uint8).reshape(-1, 16)).view("<u8")
+    lo, hi = words[:, 0].astype(np.uint64), words[:, 1].astype(np.uint64)
+    u = lambda v: np.uint64(v)  # noqa: E731
+    if np.any(lo & u(0x1F) != u(MODE11.mode_value)):
+        raise JaxlmError("unpack_mode11: a block is not a mode-11 block")
+    field = lambda word, shift, width: (word >> u(shift)) & u((1 << width) - 1)  # noqa: E731
+    q0 = np.stack([field(lo, 5 + 10 * c, 10) for c in range(3)], axis=1)
+    q1 = np.stack([field(lo, 35, 10), field(lo, 45, 10),
+                   field(lo, 55, 9) | field(hi, 0, 1) << u(9)], axis=1)
+    index = np.stack([field(hi, 1, 3)] + [field(hi, 4 * k, 4) for k in range(1, 16)], axis=1)
+    q0, q1 = q0.astype(np.int32), q1.astype(np.int32)
+    if signed:
+        q0, q1 = np.where(q0 >= 512, q0 - 1024, q0), np.where(q1 >= 512, q1 - 1024, q1)
+    return q0, q1, index.astype(np.int32)
+
+
 def encode(blocks, *, signed: bool = False, metric: str = "log", iterations: int = 2,
            polish_rounds: int = 2, refine_steps: int = 4, learning_rate: float = 256.0,
-           chunk: int = 16384, progress: bool = False) -> np.ndarray:
+           chunk: int = 16384, progress: bool = False, weights=None) -> np.ndarray:
     """Encode 4×4 blocks as BC6H (mode 11).
 
     blocks: float (B,16,3), texels row-major inside each block. signed selects SF16 (else
@@ -417,6 +463,9 @@ def encode(blocks, *, signed: bool = False, metric: str = "log", iterations: int
     refinement (4 by default: it brings real blocks within 10% of an exhaustive search;
     iterations=1, polish_rounds=0, refine_steps=0 is the fastest setting) (learning_rate on the 16-bit interpolation scale, where one 10-bit step is 64;
     256 measured best on real and synthetic blocks, see benchmarks/bc6h.py).
+    weights: None (every texel counts the same) or float (B,16), ≥ 0 and finite: each
+    texel's squared error is multiplied by its weight in every choice (e.g. how many
+    original texels read it: jaxlm.bc.texel_refine.pixel_weights).
     Values BC6H cannot hold are replaced and counted in a RuntimeWarning (see `sanitize`).
     Returns uint8 (B,16). Deterministic: same input and options → same bytes.
     """
@@ -425,8 +474,8 @@ def encode(blocks, *, signed: bool = False, metric: str = "log", iterations: int
     options = dict(signed=signed, metric=metric, iterations=iterations,
                    polish_rounds=polish_rounds, refine_steps=refine_steps,
                    learning_rate=learning_rate)
-    return encode_chunks(blocks, signed, lambda part: _encode_chunk(part, **options),
-                         _pack_chunk, chunk, progress)
+    return encode_chunks(blocks, signed, lambda part, *w: _encode_chunk(part, *w, **options),
+                         _pack_chunk, chunk, progress, weights)
 
 
 def _pack_chunk(q0, q1, index) -> np.ndarray:
@@ -435,29 +484,54 @@ def _pack_chunk(q0, q1, index) -> np.ndarray:
 
 
 def encode_chunks(blocks, signed: bool, encode_chunk, pack, chunk: int,
-                  progress: bool) -> np.ndarray:
+                  progress: bool, weights=None) -> np.ndarray:
     """Validate and sanitize blocks float (B,16,3), encode them in chunks, pack them.
 
-    encode_chunk: jitted, float32 (3,16,C) → block-last outputs; pack: those outputs →
-    uint8 (C,16). Chunks are padded to one power-of-two size (≥ 64, ≤ `chunk`): one
-    compilation per run. Returns uint8 (B,16).
+    encode_chunk: jitted, float32 (3,16,C) [, texel weights float32 (16,C) when `weights`
+    (B,16) is given] → block-last outputs; pack: those outputs → uint8 (C,16). Chunks are
+    padded to one power-of-two size (≥ 64, ≤ `chunk`): one compilation per run. Returns
+    uint8 (B,16).
     """
     blocks = np.asarray(blocks)
     if blocks.ndim != 3 or blocks.shape[1:] != (16, 3):
         raise JaxlmError(f"BC6H encode: blocks must have shape (B, 16, 3), got {blocks.shape}")
     x, counts = sanitize(blocks, signed=signed)
     warn_counts(counts)
+    if weights is not None:
+        weights = check_weights(weights, len(x))
     n = len(x)
     out = np.empty((n, 16), np.uint8)
-    size = min(max(1, chunk), max(64, 1 << max(n - 1, 0).bit_length()))
+    size = chunk_size(n, chunk)
     for start in tqdm(range(0, n, size), desc="BC6H", unit="chunk",
                       disable=None if progress else True):
-        part = x[start:start + size]
-        keep = len(part)
-        if keep < size:  # fixed chunk shape: one compilation
-            part = np.concatenate([part, np.zeros((size - keep, 16, 3), np.float32)])
-        out[start:start + keep] = pack(*encode_chunk(jnp.asarray(part.transpose(2, 1, 0))))[:keep]
+        parts = [padded(x[start:start + size], size).transpose(2, 1, 0)]
+        if weights is not None:
+            parts.append(padded(weights[start:start + size], size).T)
+        keep = min(size, n - start)
+        out[start:start + keep] = pack(*encode_chunk(*map(jnp.asarray, parts)))[:keep]
     return out
+
+
+def chunk_size(n: int, chunk: int) -> int:
+    """The one chunk size for n blocks: a power of two, ≥ 64, ≤ `chunk` (one compilation)."""
+    return min(max(1, chunk), max(64, 1 << max(n - 1, 0).bit_length()))
+
+
+def padded(part: np.ndarray, size: int) -> np.ndarray:
+    """part (C, ...) padded with zeros to (size, ...) (the fixed chunk shape)."""
+    if len(part) == size:
+        return part
+    return np.concatenate([part, np.zeros((size - len(part),) + part.shape[1:], part.dtype)])
+
+
+def check_weights(weights, n: int) -> np.ndarray:
+    """Texel weights float (n,16), finite and ≥ 0, as float32; JaxlmError otherwise."""
+    weights = np.asarray(weights, np.float32)
+    if weights.shape != (n, 16):
+        raise JaxlmError(f"BC6H encode: weights must have shape ({n}, 16), got {weights.shape}")
+    if not np.all(np.isfinite(weights)) or np.any(weights < 0):
+        raise JaxlmError("BC6H encode: weights must be finite and non-negative")
+    return weights
 
 
 def decode(data, *, signed: bool = False) -> np.ndarray:

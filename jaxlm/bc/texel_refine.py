@@ -1,0 +1,195 @@
+"""BC6H lighting maps fitted to the texels the runtime reads, and refined end to end.
+
+The runtime (jaxlm/runtime/lightmap.glsl; its reference jaxlm.rendering.sampling) reads a
+packed lightmap through the indirection: each of the four bilinear taps is an original-atlas
+pixel (a texel, or a padding pixel beside a chart, which reads what its nearest texel does)
+that fetches one packed pixel. A *read* here is one original-atlas pixel a tap can read
+(jaxlm.blocks.shared.reachable_pixels). At a read's centre the filter returns that pixel alone,
+so the error of the decoded lightmap at every read against its baked value, in RMSLE space
+(m(x) = log2(1 + x)), separates per packed pixel p:
+
+    Σ_reads Σ_c (m(d[p(r)]) − m(x_r))²  =  Σ_p w_p Σ_c (m(d_p) − ȳ_p)²  +  const,
+
+w_p the number of reads of p (`pixel_weights`: every texel counts once, a pixel standing for
+5,000 texels weighs 5,000) and ȳ_p their mean of m(x) (`pixel_targets`; the stored value
+2^ȳ − 1, the texels' mean in log space, not the merge's linear mean). The sum over the ten
+maps separates per map. So:
+
+1. `encode_read` encodes a map with the BC6H mode-11 encoder (jaxlm.bc.bc6h) on those
+   targets and weights: the encoder's objective is then exactly that error;
+2. `refine` continues from encoded blocks with `steps` of optax Adam on the same weighted
+   loss (straight-through estimators for the index choice and the quantization, as the
+   encoder's own refinement), then exact ±1 endpoint polish. Every candidate is scored with
+   the exact decode and each block keeps its best, so no step makes the output worse.
+
+Jitted in fixed-size chunks (one compilation per run). Deterministic.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import partial
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from tqdm import tqdm
+
+from jaxlm.bc import bc6h, decode_texture, encode_texture, image_to_blocks
+from jaxlm.contracts.arrays import fill_index
+from jaxlm.contracts.dds import BC6H_UF16, EncodedTexture
+from jaxlm.contracts.errors import JaxlmError
+from jaxlm.contracts.optimized import packed_pixels
+
+# `refine` options of `jaxlm optimize` (benchmarks/refine.py measures steps against error and time).
+DEFAULT_STEPS = 16
+DEFAULT_POLISH_ROUNDS = 1
+LEARNING_RATE = 256.0   # on the 16-bit interpolation scale, as bc6h.encode's
+CHUNK = 16384
+
+
+@dataclass
+class Reads:
+    """The runtime's reads of a packed atlas of size (W', H'): rows int64 (K,), the baked texel
+    each read shows (the nearest for a padding pixel); pixel int64 (K,), the packed pixel it
+    fetches, flat (y·W' + x); size (W', H')."""
+
+    rows: np.ndarray
+    pixel: np.ndarray
+    size: tuple[int, int]
+
+
+def runtime_reads(texel_xy: np.ndarray, readable: np.ndarray, size, indirection: np.ndarray | None = None,
+                  layout: str | None = None) -> Reads:
+    """The reads (module doc) of a packed atlas of size (W', H').
+
+    texel_xy int (N, 2): the baked texels' pixels; readable bool (H, W): the original-atlas
+    pixels a tap can read (for the identity layout, no indirection, the W'×H' atlas itself);
+    indirection uint16 and its layout name as in jaxlm.contracts.optimized.packed_pixels.
+    """
+    readable = np.asarray(readable, bool)
+    height, width = readable.shape
+    y, x = np.nonzero(readable)
+    rows = fill_index(texel_xy, (width, height))[y, x]
+    if indirection is not None:
+        x, y = packed_pixels(indirection, layout, x, y)
+    w, h = (int(s) for s in size)
+    if len(x) and (x.max() >= w or y.max() >= h):
+        raise JaxlmError(f"runtime_reads: a read falls outside the {w}x{h} packed atlas")
+    return Reads(rows.astype(np.int64), y.astype(np.int64) * w + x, (w, h))
+
+
+def pixel_weights(remap_xy: np.ndarray, size) -> np.ndarray:
+    """How many reads fetch each packed pixel: float32 (H', W') for pixels remap_xy int (K, 2)
+    (x, y) of K reads (a Layout's remap_xy: one per texel; `Reads` adds the padding taps) in
+    an atlas of size (W', H')."""
+    w, h = (int(s) for s in size)
+    xy = np.asarray(remap_xy, np.int64)
+    return _counts(xy[:, 1] * w + xy[:, 0], (w, h))
+
+
+def read_weights(reads: Reads) -> np.ndarray:
+    """`pixel_weights` of `reads`: float32 (H', W')."""
+    return _counts(reads.pixel, reads.size)
+
+
+def _counts(pixel: np.ndarray, size) -> np.ndarray:
+    """Occurrences of each flat pixel int64 (K,) in an atlas of size (W', H'): float32 (H', W')."""
+    w, h = size
+    return np.bincount(pixel, minlength=w * h).astype(np.float32).reshape(h, w)
+
+
+def log_value(x: np.ndarray) -> np.ndarray:
+    """m(x) = log2(1 + max(x, 0)) in float64 (UF16 lighting cannot hold negatives)."""
+    return np.log2(1.0 + np.maximum(np.asarray(x, np.float64), 0.0))
+
+
+def pixel_targets(values: np.ndarray, reads: Reads, unread: np.ndarray) -> np.ndarray:
+    """The value each packed pixel should hold: float32 (H', W', 3), 2^ȳ − 1 with ȳ the mean of
+    m(values) over its reads (values float (K, 3), one row per read, accumulated in float64);
+    `unread` (H', W', 3) where no read fetches the pixel (its value matters to no one)."""
+    w, h = reads.size
+    count = np.bincount(reads.pixel, minlength=w * h)
+    out = np.asarray(unread, np.float32).reshape(-1, 3).copy()
+    read = count > 0
+    for c in range(3):
+        total = np.bincount(reads.pixel, weights=log_value(values[:, c]), minlength=w * h)
+        out[read, c] = np.exp2(total[read] / count[read]) - 1.0
+    return out.reshape(h, w, 3)
+
+
+def encode_read(image: np.ndarray, values: np.ndarray, reads: Reads, weights: np.ndarray | None = None,
+                *, steps: int = DEFAULT_STEPS, polish_rounds: int = DEFAULT_POLISH_ROUNDS,
+                progress: bool = False) -> tuple[EncodedTexture, dict]:
+    """One lighting map of a packed atlas encoded for its reads and refined.
+
+    image float32 (H', W', 3): the packed map as laid out (its value stays where no read
+    lands); values float (K, 3): the baked value of every read; weights: `read_weights`
+    (computed when None). Returns the BC6H UF16 EncodedTexture and {"loss_encoded",
+    "loss_refined"}: Σ w·(m(d) − ȳ)² before and after `refine` (float64).
+    """
+    weights = read_weights(reads) if weights is None else weights
+    target = pixel_targets(values, reads, image)
+    encoded = encode_texture(target, "lighting", weights=texel_blocks(weights), progress=progress)
+    stats = {"loss_encoded": weighted_loss(encoded, target, weights)}
+    if steps or polish_rounds:
+        encoded = refine(encoded, target, weights, steps=steps, polish_rounds=polish_rounds, progress=progress)
+    stats["loss_refined"] = weighted_loss(encoded, target, weights)
+    return encoded, stats
+
+
+def texel_blocks(weights: np.ndarray) -> np.ndarray:
+    """Per-pixel weights (H', W') → per block texel weights float32 (B, 16), blocks row-major."""
+    return image_to_blocks(np.asarray(weights, np.float32)[..., None])[..., 0]
+
+
+def weighted_loss(encoded: EncodedTexture, target: np.ndarray, weights: np.ndarray) -> float:
+    """Σ_pixels weights · Σ_c (m(decoded) − m(target))², float64: the refinement's objective
+    (module doc, less its constant) for an encoded map, target (H', W', 3), weights (H', W')."""
+    diff = log_value(decode_texture(encoded)) - log_value(target)
+    return float(np.sum(np.asarray(weights, np.float64)[..., None] * diff * diff))
+
+
+def refine(encoded: EncodedTexture, target: np.ndarray, weights: np.ndarray, *, steps: int = DEFAULT_STEPS,
+           polish_rounds: int = DEFAULT_POLISH_ROUNDS, learning_rate: float = LEARNING_RATE,
+           chunk: int = CHUNK, progress: bool = False) -> EncodedTexture:
+    """Refine a mode-11 BC6H UF16 map against target float32 (H', W', 3) with pixel weights
+    (H', W') (module doc): Adam steps then polish rounds, each block keeping its best, so the
+    weighted loss of no block rises. Returns a new EncodedTexture of the same size and format."""
+    if encoded.dxgi_format != BC6H_UF16 or encoded.kind != "lighting":
+        raise JaxlmError("refine: only BC6H UF16 lighting maps are refined")
+    if steps < 0 or polish_rounds < 0:
+        raise JaxlmError(f"refine: steps and polish_rounds must be ≥ 0, got {steps}, {polish_rounds}")
+    h, w = encoded.height, encoded.width
+    if target.shape != (h, w, 3) or weights.shape != (h, w):
+        raise JaxlmError(f"refine: target {target.shape} / weights {weights.shape} do not match the "
+                         f"{w}x{h} map")
+    x, counts = bc6h.sanitize(image_to_blocks(np.asarray(target, np.float32)))
+    bc6h.warn_counts(counts, "refine target")
+    texel_weight = bc6h.check_weights(texel_blocks(weights), len(x))
+    q0, q1, index = bc6h.unpack_mode11(encoded.data)
+    n = len(x)
+    size = bc6h.chunk_size(n, chunk)
+    out = np.empty((n, 16), np.uint8)
+    for start in tqdm(range(0, n, size), desc="refine", unit="chunk", disable=None if progress else True):
+        part = slice(start, start + size)
+        keep = min(size, n - start)
+        args = [bc6h.padded(a[part], size) for a in (x, texel_weight, q0, q1, index)]
+        result = _refine_chunk(*(jnp.asarray(a.transpose(2, 1, 0) if a.ndim == 3 else a.T) for a in args),
+                               steps=steps, polish_rounds=polish_rounds, learning_rate=learning_rate)
+        out[start:start + keep] = bc6h.pack_mode11(*(np.asarray(r).T for r in result))[:keep]
+    return EncodedTexture(out.reshape(-1), encoded.dxgi_format, w, h, encoded.kind, encoded.scale,
+                          encoded.offset, dict(encoded.stats))
+
+
+@partial(jax.jit, static_argnames=("steps", "polish_rounds", "learning_rate"))
+def _refine_chunk(x, texel_weight, q0, q1, index, *, steps, polish_rounds, learning_rate):
+    """One chunk: targets float32 (3,16,C), texel weights (16,C), the encoded endpoints int32
+    (3,C) ×2 and indices (16,C) → the refined ones, anchored (bc6h.anchored)."""
+    target = bc6h._targets(x, False, "log")[0]
+    err = bc6h._texel_error(q0, q1, index, target, False, "log", texel_weight=texel_weight).sum(axis=0)
+    best = (q0, q1, index, err)
+    if steps:
+        best = bc6h._refine(best, target, False, "log", steps, learning_rate, texel_weight)
+    best = bc6h.polished(best, target, False, "log", polish_rounds, texel_weight)
+    return bc6h.anchored(*best[:3])

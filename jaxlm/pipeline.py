@@ -61,6 +61,7 @@ from tqdm.auto import tqdm
 
 import jaxlm.merging
 from jaxlm import bc, blocks
+from jaxlm.bc import texel_refine
 from jaxlm.contracts.arrays import fill_index
 from jaxlm.contracts.baked import Baked
 from jaxlm.contracts.channels import CONFIGS, LIGHTING, N_CHANNELS, TEXTURES, is_direction, texture_columns
@@ -405,6 +406,15 @@ def _loses(report: dict, identity: dict) -> bool:
     return not _fewer_bytes(report) and report["mean_rmsle_lighting"] >= identity["mean_rmsle_lighting"]
 
 
+def encoder_reads(baked: Baked, packing: Packing, layout: str) -> texel_refine.Reads:
+    """The runtime's reads of a layout's packed atlas (jaxlm.bc.texel_refine): every texel and
+    every padding pixel a bilinear tap can read, through the indirection (identity: the
+    rounded-up atlas itself)."""
+    atlas = packing.size if packing.indirection is None else baked.atlas_size
+    readable = shared.reachable_pixels(baked.texel_xy, tapped_pixels(baked), baked.atlas_size, atlas)
+    return texel_refine.runtime_reads(baked.texel_xy, readable, packing.size, packing.indirection, layout)
+
+
 def _optimize(baked: Baked, stages: Stages, *, layout: str, eps: float, abs_tol: float, method: str,
               seed: int, progress: bool) -> Optimized:
     """One layout of `optimize` (checked options, validated non-empty baked), timed in `stages`."""
@@ -425,11 +435,17 @@ def _optimize(baked: Baked, stages: Stages, *, layout: str, eps: float, abs_tol:
 
     encoded, textures = {}, {}
     stages.seconds["encode"] = stages.seconds["decode_errors"] = 0.0
+    with stages.stage("encode"):
+        reads = encoder_reads(baked, packing, layout)
+        weights = texel_refine.read_weights(reads)
     for name in tqdm(TEXTURES, desc="encode", unit="texture", disable=None if progress else True):
         direction, columns = is_direction(name), texture_columns(name)
         with stages.stage("encode"):
             image = packing.values[:, columns][packing.source]                  # (H', W', 3)
-            enc = bc.encode_texture(image, kind="direction" if direction else "lighting")
+            if direction:
+                enc = bc.encode_texture(image, kind="direction")
+            else:   # fitted to every texel (and padding tap) that reads it, then refined
+                enc = texel_refine.encode_read(image, texels[:, columns][reads.rows], reads, weights)[0]
         with stages.stage("decode_errors"):
             decoded = bc.decode_texture(enc)[remap_xy[:, 1], remap_xy[:, 0]]
             textures[name] = {"format": int(enc.dxgi_format), "bytes": int(enc.data.size),

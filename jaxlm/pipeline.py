@@ -61,7 +61,6 @@ from tqdm.auto import tqdm
 
 import jaxlm.merging
 from jaxlm import bc, blocks
-from jaxlm.bc import texel_refine
 from jaxlm.contracts.arrays import fill_index
 from jaxlm.contracts.baked import Baked
 from jaxlm.contracts.channels import CONFIGS, LIGHTING, N_CHANNELS, TEXTURES, is_direction, texture_columns
@@ -72,11 +71,25 @@ from jaxlm.contracts.files import check_output
 from jaxlm.contracts.optimized import BLOCKS, IDENTITY, KIND, Optimized, build_indirection
 from jaxlm.contracts.stages import Stages
 from jaxlm.blocks import shared
+from jaxlm.blocks.layout import grid_shape
 from jaxlm.merging import criterion
 
-LAYOUTS = ("optimized", "sorted", "identity", BLOCKS)
+AUTO = "auto"   # choose the layout and eps (`choose`)
+LAYOUTS = (AUTO, "optimized", "sorted", "identity", BLOCKS)
+RESIDENT = ("one", "both")   # configs a game keeps resident: one of hq/lq (what a player runs) or both
+DEFAULT_RESIDENT = "one"
+CHOICE_LAYOUTS = (BLOCKS, "optimized")   # what `choose` tries besides identity
+CHOICE_EPS = (0.005, 0.01, 0.02, 0.04)   # the eps `choose` tries (the rate-distortion benchmark's)
+# With neither budget nor max error: the fewest bytes whose shaded error exceeds identity's by at
+# most log2(1.002) (0.2 % luminance on average: a tenth of the benchmark's "2 % off" line) and
+# whose worst lighting map is within BALANCE x the mean (or identity's own ratio, if larger).
+DEFAULT_MARGIN = float(np.log2(1.002))
+BALANCE = 1.5
 BLOCK_MERGE_METHOD = "exact"   # the blocks layout's merge of whole blocks (module doc)
 REL_FLOOR = 1e-3
+BASIS_MAPS = ("b0", "b1", "b2")   # the maps the runtime blends (jaxlm.rendering sits above this layer)
+BC_BLOCK_BYTES = 16   # one 4x4 block of BC6H or BC7
+LUMINANCE = np.array([0.2126, 0.7152, 0.0722])   # Rec. 709, as jaxlm.rendering.shading.luminance
 
 
 def round_up4(size) -> tuple[int, int]:
@@ -89,6 +102,20 @@ def check_options(eps: float, abs_tol: float, method: str, layout: str, seed: in
     if layout not in LAYOUTS:
         raise JaxlmError(f"unknown layout {layout!r}; expected one of {', '.join(LAYOUTS)}")
     return jaxlm.merging.check_options(method, eps, abs_tol, seed)
+
+
+def check_choice(layout: str, budget, resident: str, max_error) -> None:
+    """Validate the choice's options (JaxlmError naming the bad one): budget a positive whole
+    number of bytes, max_error a positive finite number, both only with layout auto."""
+    if resident not in RESIDENT:
+        raise JaxlmError(f"unknown residency {resident!r}; expected one of {', '.join(RESIDENT)}")
+    if budget is not None and (isinstance(budget, bool) or not float(budget).is_integer() or budget <= 0):
+        raise JaxlmError(f"budget must be a positive whole number of bytes, got {budget!r}")
+    if max_error is not None and not (np.isfinite(max_error) and max_error > 0):
+        raise JaxlmError(f"max error must be a positive finite number, got {max_error!r}")
+    if layout != AUTO and (budget is not None or max_error is not None):
+        raise JaxlmError(f"a budget or max error lets optimize choose the layout: use layout {AUTO!r}, "
+                         f"not {layout!r}")
 
 
 # --------------------------------------------------------------------------- layouts
@@ -132,9 +159,44 @@ def texture_errors(decoded: np.ndarray, original: np.ndarray, direction: bool, c
 
 
 def summarize(textures: dict) -> dict:
-    """Means over the eight lighting maps of per-texture errors."""
-    return {"mean_rmsle_lighting": float(np.mean([textures[t]["rmsle"] for t in LIGHTING])),
+    """Over the eight lighting maps of per-texture errors: the mean RMSLE, the worst map's
+    (name and RMSLE) and its ratio to the mean (the balance: no map sacrificed for another),
+    and the largest relative error."""
+    rmsle = {t: textures[t]["rmsle"] for t in LIGHTING}
+    mean = float(np.mean(list(rmsle.values())))
+    worst = max(rmsle, key=rmsle.get)
+    return {"mean_rmsle_lighting": mean, "worst_rmsle_lighting": float(rmsle[worst]), "worst_map_lighting": worst,
+            "worst_vs_mean_lighting": float(rmsle[worst] / mean) if mean > 0 else 1.0,
             "max_rel_err_lighting": float(max(textures[t]["max_rel_err"] for t in LIGHTING))}
+
+
+def balance_summary(report: dict) -> str:
+    """One line of a report's per-map balance: mean and worst lighting-map RMSLE."""
+    return (f"lighting RMSLE mean {report['mean_rmsle_lighting']:.5f}, worst {report['worst_map_lighting']} "
+            f"{report['worst_rmsle_lighting']:.5f} ({report['worst_vs_mean_lighting']:.2f}x the mean)")
+
+
+def shaded_errors(baked: Baked, encoded: dict, remap_xy: np.ndarray, chunk: int = 1 << 20) -> dict:
+    """Texel-space proxy of the render error (report.json "shaded_dlog2"), per config: the mean
+    over the N texels of |Δ log2 luminance| between the RNM lighting the runtime shades
+    without a normal map (b0, b1, b2 weighted 1/3 each, as jaxlm.rendering.shading) from the
+    decoded maps at each texel's remap_xy and from the baked texels (negative lighting as 0);
+    luminance floors at 1e-3 of the baked mean as jaxlm.studies.view_error.render_error does.
+    encoded: TEXTURES name -> EncodedTexture. Returns {config: float, "max": the larger}."""
+    texels, out = baked.texels, {}
+    for config in CONFIGS:
+        names = [f"{config}_{m}" for m in BASIS_MAPS]
+        decoded = [bc.decode_texture(encoded[t])[remap_xy[:, 1], remap_xy[:, 0]] for t in names]
+        columns = [texture_columns(t) for t in names]
+        lum_d, lum_x = np.empty(len(texels)), np.empty(len(texels))
+        for s in range(0, len(texels), chunk):
+            x = sum(stored_values(texels[s:s + chunk, c], False) for c in columns) / 3
+            d = sum(stored_values(v[s:s + chunk], False) for v in decoded) / 3
+            lum_x[s:s + chunk], lum_d[s:s + chunk] = x @ LUMINANCE, d @ LUMINANCE
+        floor = 1e-3 * max(float(lum_x.mean()), 1e-12)
+        out[config] = float(np.abs(np.log2(lum_d + floor) - np.log2(lum_x + floor)).mean())
+    out["max"] = max(out[c] for c in CONFIGS)
+    return out
 
 
 # --------------------------------------------------------------------------- bytes
@@ -335,24 +397,40 @@ def block_packing(merged: Merged, baked: Baked, sharing: BlockSharing) -> Packin
                    indirection, dict(sharing.stats))
 
 
-def optimize(baked: Baked, *, eps: float = criterion.DEFAULT_EPS, abs_tol: float = criterion.DEFAULT_ABS_TOL,
-             method: str = "fast", layout: str = "optimized", seed: int = 0, progress: bool = True,
+def optimize(baked: Baked, *, eps: float | None = None, abs_tol: float = criterion.DEFAULT_ABS_TOL,
+             method: str = "fast", layout: str = AUTO, seed: int = 0, progress: bool = True,
              log: Callable[[str], None] | None = None, on_stage: Callable[[str, float], None] | None = None,
-             fallback: bool = True) -> Optimized:
+             fallback: bool = True, budget: int | None = None, resident: str = DEFAULT_RESIDENT,
+             max_error: float | None = None) -> Optimized:
     """Merge, pack and encode a Baked lightmap in memory; `Optimized.save(dir)` writes OUT/.
 
+    layout "auto" (the default) chooses the layout and eps itself (`choose`, report.json
+    "choice"): budget (total bytes, indirection included, with `resident` "one" or "both"
+    configs resident) and max_error (the shaded-error proxy of the render error, `shaded_errors`)
+    bound it; eps, when given, is the only eps it tries. Another layout is that layout at eps
+    (default criterion.DEFAULT_EPS), with the fallback below.
     progress: tqdm bars (and, without `log`, the stage lines through tqdm.write); log: where
-    the stage lines go; on_stage(name, seconds) as each stage ends. fallback: never return
-    something worse than the identity layout — where `layout` takes no fewer bytes than
-    identity with one config resident and has no lower mean lighting RMSLE, say so and return
-    the blocks layout if it does not lose that way too, else the identity layout
-    (report.json "fallback" records the comparisons). Raises JaxlmError on bad input or options.
+    the stage lines go; on_stage(name, seconds) as each stage ends. fallback (layouts other
+    than auto): never return something worse than the identity layout — where `layout` takes
+    no fewer bytes than identity with one config resident and has no lower mean lighting
+    RMSLE, say so and return the blocks layout if it does not lose that way too, else the
+    identity layout (report.json "fallback" records the comparisons). Raises JaxlmError on bad
+    input or options, and where no candidate meets budget and max_error.
     """
-    eps, abs_tol = check_options(eps, abs_tol, method, layout, seed)
+    check_choice(layout, budget, resident, max_error)
+    if layout == AUTO:
+        eps_grid = CHOICE_EPS if eps is None else (eps,)
+        check_options(eps_grid[0], abs_tol, method, BLOCKS, seed)
+    else:
+        eps = criterion.DEFAULT_EPS if eps is None else eps
+        eps, abs_tol = check_options(eps, abs_tol, method, layout, seed)
     baked.validate()
     if len(baked.texels) == 0:
         raise JaxlmError(f"{baked.source}: no texels")
     log = log or (tqdm.write if progress else None)
+    if layout == AUTO:
+        return choose(baked, eps_grid=eps_grid, budget=budget, resident=resident, max_error=max_error,
+                      log=log, on_stage=on_stage, abs_tol=abs_tol, method=method, seed=seed, progress=progress)
     options = dict(eps=eps, abs_tol=abs_tol, method=method, seed=seed, progress=progress)
     chosen = _optimize(baked, Stages("jaxlm optimize", log=log, on_stage=on_stage), layout=layout, **options)
     if not fallback or layout == IDENTITY or _fewer_bytes(chosen.report):
@@ -406,27 +484,184 @@ def _loses(report: dict, identity: dict) -> bool:
     return not _fewer_bytes(report) and report["mean_rmsle_lighting"] >= identity["mean_rmsle_lighting"]
 
 
-def encoder_reads(baked: Baked, packing: Packing, layout: str) -> texel_refine.Reads:
-    """The runtime's reads of a layout's packed atlas (jaxlm.bc.texel_refine): every texel and
-    every padding pixel a bilinear tap can read, through the indirection (identity: the
-    rounded-up atlas itself)."""
-    atlas = packing.size if packing.indirection is None else baked.atlas_size
-    readable = shared.reachable_pixels(baked.texel_xy, tapped_pixels(baked), baked.atlas_size, atlas)
-    return texel_refine.runtime_reads(baked.texel_xy, readable, packing.size, packing.indirection, layout)
+# --------------------------------------------------------------------------- the choice
+@dataclass
+class Candidate:
+    """One layout at one eps for `choose`: its merge (`_merge_stage`, None once ruled out),
+    timed in its own stages, the bytes it will take (`packed_bytes`) and, once encoded, its
+    Optimized."""
+
+    layout: str
+    eps: float
+    stages: Stages
+    merge: tuple | None
+    bytes: dict
+    optimized: Optimized | None = None
+
+    @property
+    def name(self) -> str:
+        return self.layout if self.layout == IDENTITY else f"{self.layout} eps {100 * self.eps:g}%"
+
+
+def packed_bytes(baked: Baked, layout: str, merged: Merged, sharing: BlockSharing | None) -> dict:
+    """`residency_bytes` of a layout known from its merge alone, before the blocks stage and
+    encoding: every map is 16 bytes per 4x4 block of the packed atlas (BC6H and BC7), whose
+    block grid follows from the packed block count (blocks.layout.grid_shape, as block_layout
+    and shared.packed_layout place them); the indirection is 4 bytes per baked-atlas texel,
+    per 4x4 block for the blocks layout."""
+    id_w, id_h = round_up4(baked.atlas_size)
+    if layout == IDENTITY:
+        grid, indirection = (id_w // 4, id_h // 4), 0
+    elif layout == BLOCKS:
+        grid = grid_shape(int(sharing.packed.max()) + 1)
+        indirection = sharing.grid[0] * sharing.grid[1] * INDIRECTION_TEXEL_BYTES
+    else:
+        grid = grid_shape(-(-len(merged.merged) // blocks.BLOCK))
+        indirection = int(np.prod(baked.atlas_size)) * INDIRECTION_TEXEL_BYTES
+    per_map = grid[0] * grid[1] * BC_BLOCK_BYTES
+    return residency_bytes({t: per_map for t in TEXTURES}, indirection, id_w * id_h)
+
+
+def choose(baked: Baked, *, eps_grid, budget: int | None, resident: str, max_error: float | None,
+           log, on_stage, **options) -> Optimized:
+    """Layout "auto" of `optimize` (module doc, "The choice"): identity and CHOICE_LAYOUTS at
+    every eps of eps_grid are merged, their bytes with `resident` configs resident known from
+    that (`packed_bytes`); the candidates within the byte limit are encoded as the rule needs:
+    - a bound on the error (max_error, or by default identity's shaded error + DEFAULT_MARGIN
+      and the worst map within BALANCE x the mean): the fewest bytes that meets it, trying the fitting
+      candidates in order of bytes (finer eps first on ties) until one does;
+    - a budget alone: the least shaded error within it, trying per layout its finest fitting
+      eps (a coarser eps of the same layout merges more and is not more accurate).
+    The byte limit is the budget, else identity's bytes (by default: never more than identity)
+    or none (max_error alone). One line per candidate; report.json "choice". JaxlmError where
+    nothing fits or meets the bound."""
+    key = f"total_{resident}"
+
+    def candidate(layout: str, eps: float) -> Candidate:
+        stages = Stages(f"jaxlm optimize ({layout if layout == IDENTITY else f'{layout} eps {100 * eps:g}%'})",
+                        log=log, on_stage=on_stage)
+        merge = _merge_stage(baked, stages, layout=layout, eps=eps, **options)
+        return Candidate(layout, eps, stages, merge, packed_bytes(baked, layout, *merge))
+
+    def encoded(c: Candidate) -> Optimized:
+        if c.optimized is None:
+            c.optimized = _optimize(baked, c.stages, layout=c.layout, eps=c.eps, merge=c.merge, **options)
+        return c.optimized
+
+    candidates = [candidate(IDENTITY, eps_grid[0])]
+    candidates += [candidate(layout, eps) for layout in CHOICE_LAYOUTS for eps in eps_grid]
+    identity = encoded(candidates[0]).report
+    default = budget is None and max_error is None
+    limit = budget if budget is not None else identity["bytes"][key] if max_error is None else np.inf
+    fits = [c for c in candidates if c.bytes[key] <= limit]
+    for c in candidates:
+        if c not in fits:
+            c.merge = None   # ruled out: free its merge
+    if not fits:
+        smallest = min(candidates, key=lambda c: c.bytes[key])
+        raise JaxlmError(f"no layout fits the budget of {budget:,} bytes with {resident} config(s) resident: "
+                         f"the smallest is {smallest.name} at {smallest.bytes[key]:,} bytes")
+    if default:
+        bound = {"shaded_dlog2": identity["shaded_dlog2"]["max"] + DEFAULT_MARGIN,
+                 "worst_vs_mean_lighting": max(BALANCE, identity["worst_vs_mean_lighting"])}
+    else:
+        bound = None if max_error is None else {"shaded_dlog2": max_error}
+    chosen = _fewest_bytes_within(fits, bound, key, encoded) if bound else _least_error(fits, key, encoded)
+    if chosen is None:
+        best = min((c for c in fits if c.optimized is not None), key=_error)
+        raise JaxlmError(f"no layout within {'the budget' if budget is not None else 'any size'} reaches a "
+                         f"shaded error of {max_error:g}: the least is {_error(best):.5f} ({best.name})")
+    record = {"resident": resident, "budget": budget, "max_error": max_error, "limit_bytes": None if
+              np.isinf(limit) else int(limit), "bound": bound, "eps_tried": list(eps_grid),
+              "rule": "fewest bytes within the bound" if bound else "least shaded error within the budget",
+              "chosen": chosen.name, "candidates": [_candidate_record(c, key, limit, chosen, identity) for c in candidates]}
+    for line in _choice_lines(record, key):
+        chosen.stages.say(line)
+    chosen.optimized.report["choice"] = record
+    return chosen.optimized
+
+
+def _error(c: Candidate) -> float:
+    """A candidate's shaded error (the render-error proxy, worse config)."""
+    return c.optimized.report["shaded_dlog2"]["max"]
+
+
+def _meets(report: dict, bound: dict) -> bool:
+    """Whether a report is within every entry of the bound (shaded_dlog2: its "max")."""
+    values = {"shaded_dlog2": report["shaded_dlog2"]["max"], "worst_vs_mean_lighting": report["worst_vs_mean_lighting"]}
+    return all(values[k] <= v for k, v in bound.items())
+
+
+def _fewest_bytes_within(fits: list, bound: dict, key: str, encoded) -> Candidate | None:
+    """The first of the fitting candidates, in order of bytes (finer eps first), whose encoded
+    report meets the bound; None if none does."""
+    for c in sorted(fits, key=lambda c: (c.bytes[key], c.eps)):
+        if _meets(encoded(c).report, bound):
+            return c
+    return None
+
+
+def _least_error(fits: list, key: str, encoded) -> Candidate:
+    """Of each layout's finest fitting eps, the candidate of least shaded error (fewer bytes on a tie)."""
+    finest = {}
+    for c in fits:
+        if c.layout not in finest or c.eps < finest[c.layout].eps:
+            finest[c.layout] = c
+    for c in finest.values():
+        encoded(c)
+    return min(finest.values(), key=lambda c: (_error(c), c.bytes[key]))
+
+
+def _candidate_record(c: Candidate, key: str, limit: float, chosen: Candidate, identity: dict) -> dict:
+    """What report.json "choice" keeps of a candidate: bytes, and errors where it was encoded."""
+    record = {"name": c.name, "layout": c.layout, "eps": c.eps, key: c.bytes[key],
+              "vs_identity": c.bytes[key] / identity["bytes"][key.replace("total", "identity")],
+              "fits": bool(c.bytes[key] <= limit), "encoded": c.optimized is not None, "chosen": c is chosen}
+    if c.optimized is not None:
+        r = c.optimized.report
+        record.update(shaded_dlog2=r["shaded_dlog2"]["max"], mean_rmsle_lighting=r["mean_rmsle_lighting"],
+                      worst_rmsle_lighting=r["worst_rmsle_lighting"], worst_map_lighting=r["worst_map_lighting"])
+    return record
+
+
+def _choice_lines(record: dict, key: str) -> list[str]:
+    """One line per candidate of a report.json "choice" record, then what was chosen and why."""
+    lines = []
+    for c in record["candidates"]:
+        head = f"candidate {c['name']}: {c[key]:,} bytes with {record['resident']} resident ({c['vs_identity']:.1%} of identity)"
+        if c["encoded"]:
+            tail = (f"shaded error {c['shaded_dlog2']:.5f}, lighting RMSLE mean {c['mean_rmsle_lighting']:.5f}, "
+                    f"worst {c['worst_map_lighting']} {c['worst_rmsle_lighting']:.5f}")
+        else:
+            tail = "over the byte limit, not encoded" if not c["fits"] else "not encoded (not needed by the rule)"
+        lines.append(f"{head}: {tail}{' <- chosen' if c['chosen'] else ''}")
+    bound = "" if not record["bound"] else " (" + ", ".join(f"{k} <= {v:.5f}" for k, v in record["bound"].items()) + ")"
+    limit = "no byte limit" if record["limit_bytes"] is None else f"at most {record['limit_bytes']:,} bytes"
+    lines.append(f"chose {record['chosen']}: {record['rule']}{bound}, {limit}")
+    return lines
+
+
+def _merge_stage(baked: Baked, stages: Stages, *, layout: str, eps: float, abs_tol: float, method: str,
+                 seed: int, progress: bool) -> tuple[Merged, BlockSharing | None]:
+    """The merge stage of one layout, timed in `stages`: (Merged, the BlockSharing for the
+    blocks layout else None)."""
+    if layout == BLOCKS:
+        return stages.run("merge", share_blocks, baked, eps=eps, abs_tol=abs_tol, seed=seed, progress=progress)
+    return stages.run("merge", _merge, baked.texels, layout=layout, method=method, eps=eps, abs_tol=abs_tol,
+                      seed=seed, progress=progress), None
 
 
 def _optimize(baked: Baked, stages: Stages, *, layout: str, eps: float, abs_tol: float, method: str,
-              seed: int, progress: bool) -> Optimized:
-    """One layout of `optimize` (checked options, validated non-empty baked), timed in `stages`."""
+              seed: int, progress: bool, merge: tuple[Merged, BlockSharing | None] | None = None) -> Optimized:
+    """One layout of `optimize` (checked options, validated non-empty baked), timed in `stages`;
+    merge: the `_merge_stage` result when it already ran (the choice's candidates)."""
     texels = baked.texels
     n = len(texels)
+    options = dict(layout=layout, eps=eps, abs_tol=abs_tol, method=method, seed=seed, progress=progress)
+    merged, sharing = merge or _merge_stage(baked, stages, **options)
     if layout == BLOCKS:
-        merged, sharing = stages.run("merge", share_blocks, baked, eps=eps, abs_tol=abs_tol, seed=seed,
-                                     progress=progress)
         packing = stages.run("blocks", block_packing, merged, baked, sharing)
     else:
-        merged = stages.run("merge", _merge, texels, layout=layout, method=method, eps=eps, abs_tol=abs_tol,
-                            seed=seed, progress=progress)
         packing = stages.run("blocks", _blocks, merged, baked, layout, progress)
     m = len(merged.merged)
     stages.say(f"merge: N={n} M={m} reduction={1 - m / n:.2%} ({stages.seconds['merge']:.1f} s)")
@@ -435,17 +670,11 @@ def _optimize(baked: Baked, stages: Stages, *, layout: str, eps: float, abs_tol:
 
     encoded, textures = {}, {}
     stages.seconds["encode"] = stages.seconds["decode_errors"] = 0.0
-    with stages.stage("encode"):
-        reads = encoder_reads(baked, packing, layout)
-        weights = texel_refine.read_weights(reads)
     for name in tqdm(TEXTURES, desc="encode", unit="texture", disable=None if progress else True):
         direction, columns = is_direction(name), texture_columns(name)
         with stages.stage("encode"):
             image = packing.values[:, columns][packing.source]                  # (H', W', 3)
-            if direction:
-                enc = bc.encode_texture(image, kind="direction")
-            else:   # fitted to every texel (and padding tap) that reads it, then refined
-                enc = texel_refine.encode_read(image, texels[:, columns][reads.rows], reads, weights)[0]
+            enc = bc.encode_texture(image, kind="direction" if direction else "lighting")
         with stages.stage("decode_errors"):
             decoded = bc.decode_texture(enc)[remap_xy[:, 1], remap_xy[:, 0]]
             textures[name] = {"format": int(enc.dxgi_format), "bytes": int(enc.data.size),
@@ -454,6 +683,7 @@ def _optimize(baked: Baked, stages: Stages, *, layout: str, eps: float, abs_tol:
         encoded[name] = enc
         stages.say(f"encode {name}: format {enc.dxgi_format}, rmsle={textures[name]['rmsle']:.5f}")
 
+    shaded = stages.run("shaded_errors", shaded_errors, baked, encoded, remap_xy)
     id_w, id_h = round_up4(baked.atlas_size)
     ind_bytes = 0 if indirection is None else indirection[..., 0].size * INDIRECTION_TEXEL_BYTES
     sizes = residency_bytes({t: v["bytes"] for t, v in textures.items()}, ind_bytes, id_w * id_h)
@@ -464,10 +694,10 @@ def _optimize(baked: Baked, stages: Stages, *, layout: str, eps: float, abs_tol:
         "N": n, "M": m, "reduction": 1 - m / n,
         "atlas_size": [w, h], "baked_atlas_size": [int(s) for s in baked.atlas_size],
         "bytes": {"raw_float32": n * N_CHANNELS * 4, **sizes},
-        **summarize(textures), "textures": textures, "times_s": stages.seconds,
+        **summarize(textures), "shaded_dlog2": shaded, "textures": textures, "times_s": stages.seconds,
         "merge": merged.stats, "blocks": packing.stats,
     }
-    stages.say(f"{bytes_summary(sizes)}, mean lighting RMSLE {report['mean_rmsle_lighting']:.5f}, "
+    stages.say(f"{bytes_summary(sizes)}; {balance_summary(report)}; shaded error {shaded['max']:.5f}; "
                f"total {stages.seconds['total']:.1f} s")
     return Optimized(merged, remap_xy, np.array([w, h], np.int32), encoded, report, source="jaxlm optimize",
                      indirection=indirection)

@@ -11,11 +11,13 @@ import pytest
 from jaxlm.bc import decode_texture
 from jaxlm.cli import main
 from jaxlm.contracts.baked import Baked
-from jaxlm.contracts.channels import TEXTURES
+from jaxlm.contracts.channels import TEXTURES, texture_columns
 from jaxlm.contracts.files import OUTPUT_MARK, load_npz, save_npz
 from jaxlm.contracts.optimized import Optimized
 from jaxlm.merging.synthetic import lightmap_texels
 from jaxlm.pipeline import LAYOUTS, identity_layout, optimize, round_up4
+
+EXPLICIT = tuple(layout for layout in LAYOUTS if layout != "auto")   # layouts the CLI writes as asked
 from jaxlm.verification import check_remap, verify
 
 
@@ -40,14 +42,14 @@ def outputs(baked_file, tmp_path_factory):
     """OUT folder per layout, written through the CLI (the layout itself: --no-fallback)."""
     root = tmp_path_factory.mktemp("out")
     outs = {}
-    for layout in LAYOUTS:
+    for layout in EXPLICIT:
         out = root / layout
         assert main(["optimize", str(baked_file), "-o", str(out), "--layout", layout, "--no-fallback", "-q"]) == 0
         outs[layout] = out
     return outs
 
 
-@pytest.mark.parametrize("layout", LAYOUTS)
+@pytest.mark.parametrize("layout", EXPLICIT)
 def test_outputs_are_complete_and_verify(outputs, baked_file, layout):
     out = outputs[layout]
     indirection = [] if layout == "identity" else ["indirection.dds"]
@@ -66,7 +68,7 @@ def test_outputs_are_complete_and_verify(outputs, baked_file, layout):
     assert verify(baked_file, out) == []
 
 
-@pytest.mark.parametrize("layout", LAYOUTS)
+@pytest.mark.parametrize("layout", EXPLICIT)
 def test_dds_decodes_with_imagecodecs_to_reported_error(outputs, baked_file, layout):
     """Read-back independent of verify: hq_b0 decoded by imagecodecs gives report.json's RMSLE."""
     out = outputs[layout]
@@ -202,7 +204,7 @@ def test_library_rejects_unknown_layout():
 
 def test_library_optimizes_in_memory_and_saves_what_the_cli_writes(outputs, baked_file, tmp_path):
     """optimize() writes nothing; Optimized.save writes the CLI's bytes; Optimized.load reads them back."""
-    optimized = optimize(Baked.load(baked_file), progress=False)
+    optimized = optimize(Baked.load(baked_file), layout="optimized", progress=False, fallback=False)
     assert list(tmp_path.iterdir()) == []
     optimized.save(tmp_path / "out")
     for name in [f"{t}.dds" for t in TEXTURES] + ["indirection.dds", "optimized.npz"]:
@@ -217,7 +219,7 @@ def test_library_optimizes_in_memory_and_saves_what_the_cli_writes(outputs, bake
 def test_stage_callback_sees_every_stage():
     seen = []
     optimize(Baked(**small_baked(100)), progress=False, on_stage=lambda name, s: seen.append(name))
-    assert {"merge", "blocks", "encode", "decode_errors"} <= set(seen)
+    assert {"merge", "blocks", "encode", "decode_errors", "shaded_errors"} <= set(seen)
 
 
 def test_our_decoder_agrees_with_imagecodecs_on_output(outputs):
@@ -257,7 +259,7 @@ def test_indirection_sends_every_baked_pixel_to_its_texel(outputs, layout):
         assert any((ind[y, x] == ind[cy[nearest], cx[nearest]]).all(axis=1)), (x, y)
 
 
-@pytest.mark.parametrize("layout", LAYOUTS)
+@pytest.mark.parametrize("layout", EXPLICIT)
 def test_bytes_count_the_indirection_in_both_residency_cases(outputs, layout):
     report = json.loads((outputs[layout] / "report.json").read_text())
     b = report["bytes"]
@@ -322,3 +324,126 @@ def test_where_blocks_loses_too_the_identity_layout_ships():
     assert record["candidates"]["blocks"]["mean_rmsle_lighting"] >= record["identity_mean_rmsle_lighting"]
     assert any("layout blocks loses to identity on both" in line for line in lines)
     assert any("writing the identity layout instead" in line for line in lines)
+
+
+# --------------------------------------------------------------------------- the choice (layout auto)
+def flat_walls_baked() -> Baked:
+    """synthetic_baked's box with three flat walls: the blocks layout shares their blocks."""
+    from synthetic_baked import synthetic_baked
+
+    arrays = synthetic_baked(chart=12, pad=2)
+    arrays["texels"][:3 * 144] = arrays["texels"][:3 * 144].mean(axis=0)   # walls 0-2: 144 texels each
+    return Baked.from_arrays(arrays)
+
+
+@pytest.fixture(scope="module")
+def chosen_default():
+    lines = []
+    return optimize(flat_walls_baked(), progress=False, log=lines.append), lines
+
+
+def test_default_choice_takes_the_fewest_bytes_within_identitys_error(chosen_default):
+    """Flat walls: blocks eps shares them for fewer one-config bytes at identity's error, so the
+    default (one config resident) ships it; every candidate gets a line, the bytes it
+    predicted are the bytes it wrote, and every fitting candidate with fewer bytes failed."""
+    from jaxlm.pipeline import CHOICE_EPS, DEFAULT_MARGIN
+
+    shipped, lines = chosen_default
+    choice = shipped.report["choice"]
+    cands = {c["name"]: c for c in choice["candidates"]}
+    assert len(cands) == 1 + 2 * len(CHOICE_EPS) and choice["resident"] == "one"
+    chosen = cands[choice["chosen"]]
+    assert shipped.report["layout"] == chosen["layout"] == "blocks" and chosen["chosen"]
+    assert chosen["total_one"] == shipped.report["bytes"]["total_one"] < cands["identity"]["total_one"]
+    assert shipped.report["shaded_dlog2"]["max"] <= cands["identity"]["shaded_dlog2"] + DEFAULT_MARGIN
+    assert choice["limit_bytes"] == cands["identity"]["total_one"]
+    for c in cands.values():
+        if c["encoded"] and not c["chosen"] and c["total_one"] < chosen["total_one"]:
+            assert c["shaded_dlog2"] > choice["bound"]["shaded_dlog2"]
+    assert sum(line.split(": ", 1)[1].startswith("candidate ") for line in lines) == len(cands)
+    assert any(f"chose {choice['chosen']}: fewest bytes within the bound" in line for line in lines)
+
+
+@pytest.mark.parametrize("layout", ["identity", "blocks", "optimized"])
+def test_predicted_bytes_are_the_written_bytes(layout):
+    """packed_bytes (from the merge alone) equals report.json's bytes after encoding."""
+    from jaxlm.contracts.stages import Stages
+    from jaxlm.pipeline import _merge_stage, packed_bytes
+
+    baked = Baked(**small_baked(300))
+    options = dict(eps=0.02, abs_tol=1e-3, method="fast", seed=0, progress=False)
+    predicted = packed_bytes(baked, layout, *_merge_stage(baked, Stages("t"), layout=layout, **options))
+    report = optimize(baked, layout=layout, fallback=False, **options).report["bytes"]
+    assert predicted == {k: v for k, v in report.items() if k in predicted}
+
+
+def test_a_budget_gets_the_least_error_that_fits_and_none_fitting_is_an_error(chosen_default):
+    from jaxlm.contracts.errors import JaxlmError
+
+    baked = flat_walls_baked()
+    cands = {c["name"]: c for c in chosen_default[0].report["choice"]["candidates"]}
+    both = optimize(baked, progress=False, resident="both", budget=10 ** 9, eps=0.02)
+    choice = both.report["choice"]
+    assert choice["rule"] == "least shaded error within the budget" and choice["resident"] == "both"
+    encoded = [c for c in choice["candidates"] if c["encoded"]]
+    assert {c["layout"] for c in encoded} == {"identity", "blocks", "optimized"}
+    assert both.report["shaded_dlog2"]["max"] == min(c["shaded_dlog2"] for c in encoded)
+    smallest = min(c["total_one"] for c in cands.values())
+    with pytest.raises(JaxlmError, match=f"no layout fits the budget of {smallest - 1:,} bytes.*smallest is"):
+        optimize(baked, progress=False, budget=smallest - 1, eps=0.02)
+
+
+def test_max_error_gets_the_fewest_bytes_that_reach_it(chosen_default):
+    from jaxlm.contracts.errors import JaxlmError
+
+    baked = flat_walls_baked()
+    cands = {c["name"]: c for c in chosen_default[0].report["choice"]["candidates"]}
+    loose = optimize(baked, progress=False, max_error=10.0, eps=0.04)
+    fewest = min(c["total_one"] for c in cands.values() if c["eps"] == 0.04 or c["layout"] == "identity")
+    assert loose.report["bytes"]["total_one"] == fewest and loose.report["choice"]["limit_bytes"] is None
+    with pytest.raises(JaxlmError, match="reaches a shaded error of 1e-09: the least is"):
+        optimize(baked, progress=False, max_error=1e-9, eps=0.04)
+
+
+@pytest.mark.parametrize("options, message", [
+    (["--budget", "0"], "budget must be a positive"), (["--budget", "-5"], "budget must be a positive"),
+    (["--max-error", "nan"], "max error must be"), (["--max-error", "0"], "max error must be"),
+    (["--layout", "blocks", "--budget", "1000"], "use layout 'auto'"),
+])
+def test_impossible_choice_options(tmp_path, capsys, baked_file, options, message):
+    out = tmp_path / "out"
+    assert main(["optimize", str(baked_file), "-o", str(out), "-q", *options]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0]
+    assert not out.exists()
+
+
+def test_summary_names_the_worst_map():
+    from jaxlm.contracts.channels import LIGHTING
+    from jaxlm.pipeline import summarize
+
+    textures = {t: {"rmsle": 0.01, "max_rel_err": 0.1} for t in LIGHTING}
+    textures["lq_b2"]["rmsle"] = 0.03
+    s = summarize(textures)
+    assert s["worst_map_lighting"] == "lq_b2" and s["worst_rmsle_lighting"] == 0.03
+    assert s["mean_rmsle_lighting"] == pytest.approx(0.0125) and s["worst_vs_mean_lighting"] == pytest.approx(2.4)
+
+
+def test_shaded_error_is_the_renderers_arithmetic(outputs, baked_file):
+    """shaded_errors against the runtime's RNM blend and luminance (jaxlm.rendering.shading)
+    on the decoded maps at every texel."""
+    from jaxlm.rendering.shading import basis_irradiance, luminance, rnm_lighting, shader_weights
+
+    out = Optimized.load(outputs["optimized"])
+    baked = Baked.load(baked_file)
+    report = json.loads((outputs["optimized"] / "report.json").read_text())
+    decoded = np.zeros_like(baked.texels)
+    for t in ("hq_b0", "hq_b1", "hq_b2", "lq_b0", "lq_b1", "lq_b2"):
+        decoded[:, texture_columns(t)] = decode_texture(out.textures[t])[out.remap_xy[:, 1], out.remap_xy[:, 0]]
+    for config in ("hq", "lq"):
+        lum = [luminance(rnm_lighting(np.maximum(basis_irradiance(x, config), 0), shader_weights(len(x))))
+               .astype(np.float64) for x in (decoded, baked.texels)]
+        floor = 1e-3 * lum[1].mean()
+        expect = np.abs(np.log2(lum[0] + floor) - np.log2(lum[1] + floor)).mean()
+        assert report["shaded_dlog2"][config] == pytest.approx(expect, rel=1e-4)
+    assert report["shaded_dlog2"]["max"] == max(report["shaded_dlog2"]["hq"], report["shaded_dlog2"]["lq"])

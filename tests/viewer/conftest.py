@@ -33,7 +33,7 @@ def make_level(folder: Path, baked: Baked) -> Level:
 
     level = Level(folder / "baked.npz", folder / "packed", folder / "identity")
     baked.save(level.baked_path)
-    packed = optimize(baked, progress=False, fallback=False)
+    packed = optimize(baked, layout="optimized", progress=False, fallback=False)
     assert packed.indirection is not None
     packed.save(level.packed_dir)
     optimize(baked, layout="identity", progress=False).save(level.identity_dir)

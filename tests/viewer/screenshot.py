@@ -29,7 +29,7 @@ def main() -> int:
     from jaxlm.viewer import view
 
     baked = bake_cornell(args.resolution)
-    packed = optimize(baked, progress=False, fallback=False)
+    packed = optimize(baked, layout="optimized", progress=False, fallback=False)
     identity = optimize(baked, layout="identity", progress=False)
     with tempfile.TemporaryDirectory() as folder:
         view(baked, packed, Path(folder) / "v", identity=identity, size=(480, 480))

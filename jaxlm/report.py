@@ -23,7 +23,7 @@ from jaxlm.contracts.channels import LIGHTING, texture_columns
 from jaxlm.contracts.errors import JaxlmError
 from jaxlm.contracts.files import atomic_path
 from jaxlm.contracts.optimized import Optimized
-from jaxlm.pipeline import bytes_summary
+from jaxlm.pipeline import balance_summary, bytes_summary
 from jaxlm.rendering import Camera, changed_mask, png_bytes, render_all, shade
 from jaxlm.rendering.compare import lighting_map
 from jaxlm.studies.view_error import log_difference
@@ -168,6 +168,20 @@ def json_tables(report: dict) -> str:
     return "\n".join(parts)
 
 
+def choice_table(report: dict) -> str:
+    """report.json "choice" (layout auto) as a table, a row per candidate; "" without one."""
+    choice = report.get("choice")
+    if not isinstance(choice, dict):
+        return ""
+    key = f"total_{choice['resident']}"
+    columns = [key, "vs_identity", "fits", "encoded", "shaded_dlog2", "mean_rmsle_lighting",
+               "worst_rmsle_lighting", "worst_map_lighting", "chosen"]
+    head = (f"Choice: {choice['chosen']} ({choice['rule']}; {choice['resident']} config(s) resident, "
+            f"byte limit {choice['limit_bytes']}, bound {choice['bound']})")
+    return _table(head, ["candidate", *columns], [[c["name"], *(c.get(k, "") for k in columns)]
+                                                  for c in choice["candidates"]])
+
+
 def _table(title: str, header: list, rows: list[list]) -> str:
     head = "".join(f"<th>{html.escape(str(h))}</th>" for h in header)
     body = "".join("<tr>" + "".join(f"<td>{_fmt(c)}</td>" for c in row) + "</tr>" for row in rows)
@@ -212,7 +226,10 @@ def build_report(optimized: Optimized, baked: Baked | None = None, *,
     sizes = optimized.report.get("bytes")
     headline = (f"<p><b>Resident bytes:</b> {html.escape(bytes_summary(sizes))}.</p>"
                 if isinstance(sizes, dict) and "total_vs_identity_one" in sizes else "")
-    sections = [f"<h2>Numbers (report.json)</h2>{headline}{json_tables(optimized.report)}",
+    if "worst_map_lighting" in optimized.report:
+        headline += f"<p><b>Per map:</b> {html.escape(balance_summary(optimized.report))}.</p>"
+    sections = [f"<h2>Numbers (report.json)</h2>{headline}{choice_table(optimized.report)}"
+                f"{json_tables(optimized.report)}",
                 "<h2>Histograms</h2>",
                 _figure(group_size_histogram(optimized.group), "Group sizes of the merge: "
                         "texels per group size (a texel alone is a group of 1).")]

@@ -150,6 +150,20 @@ def test_page_leads_with_the_resident_bytes(tmp_path):
     assert f"{b['total_one']} with one config ({b['total_vs_identity_one']:.1%})" in page
 
 
+def test_page_shows_the_choice_and_the_worst_map():
+    """layout auto (a budget, one eps: few candidates): a row per candidate, the chosen one named,
+    and the per-map balance line."""
+    from jaxlm.pipeline import balance_summary, optimize
+
+    baked = Baked.from_arrays(synthetic_baked(chart=8, pad=1))
+    optimized = optimize(baked, progress=False, eps=0.04, budget=10 ** 9)
+    page = REP.build_report(optimized, None, **OPTIONS)
+    choice = optimized.report["choice"]
+    assert f"Choice: {choice['chosen']} (least shaded error within the budget" in page
+    assert all(f"<td>{c['name']}</td>" in page for c in choice["candidates"])
+    assert f"<b>Per map:</b> {balance_summary(optimized.report)}" in page
+
+
 def test_cli(out, tmp_path, monkeypatch):
     from jaxlm import cli
 

@@ -6,7 +6,7 @@ import pytest
 
 from jaxlm.bc import bc6h, layout
 from jaxlm.bc.synthetic import lighting_image
-from jaxlm.bc import image_to_blocks, rmsle
+from jaxlm.bc import image_to_blocks, log_error, rmsle
 from jaxlm.contracts.errors import JaxlmError
 
 RESERVED = (0b10011, 0b10111, 0b11011, 0b11111)
@@ -229,3 +229,48 @@ def test_real_bake_blocks_decode_identically(signed):
     np.testing.assert_array_equal(layout.decode_bits(data, signed), bcdec(data, signed))
     if not signed:
         assert rmsle(bc6h.decode(data).astype(np.float32), blocks) < 0.05
+
+
+@pytest.mark.parametrize("signed", [False, True])
+def test_unpack_mode11_inverts_pack(signed):
+    rng = np.random.default_rng(3)
+    lo = -512 if signed else 0
+    q0, q1 = rng.integers(lo, lo + 1024, (2, 50, 3)).astype(np.int32)
+    index = rng.integers(0, 16, (50, 16)).astype(np.int32)
+    index[:, 0] %= 8
+    u0, u1, uindex = bc6h.unpack_mode11(bc6h.pack_mode11(q0, q1, index), signed=signed)
+    np.testing.assert_array_equal(u0, q0)
+    np.testing.assert_array_equal(u1, q1)
+    np.testing.assert_array_equal(uindex, index)
+
+
+def test_unpack_mode11_refuses_other_modes():
+    data = layout.pack(layout.MODES[1], np.zeros((1, 13), np.int64), np.zeros((1, 16), np.int64))
+    with pytest.raises(JaxlmError, match="not a mode-11"):
+        bc6h.unpack_mode11(data)
+
+
+def test_unit_weights_give_the_same_bytes(lighting_blocks):
+    """weights all 1 is every texel counting the same: the unweighted encoder's bytes."""
+    plain, _ = encode_decode(lighting_blocks[:64])
+    ones, _ = encode_decode(lighting_blocks[:64], weights=np.ones((64, 16)))
+    np.testing.assert_array_equal(plain, ones)
+
+
+def test_weights_lower_the_weighted_error(lighting_blocks):
+    """A heavily weighted texel per block is fitted better than without weights, and the
+    weighted error falls."""
+    blocks = lighting_blocks[:64]
+    weights = np.ones((64, 16))
+    weights[:, 5] = 1000.0
+    _, plain = encode_decode(blocks)
+    _, weighted = encode_decode(blocks, weights=weights)
+    err = lambda d: (log_error(d, blocks) ** 2).sum(axis=2)  # noqa: E731  (B, 16)
+    assert (err(weighted) * weights).sum() < 0.8 * (err(plain) * weights).sum()
+    assert err(weighted)[:, 5].sum() < err(plain)[:, 5].sum()
+
+
+@pytest.mark.parametrize("weights", [np.ones((4, 16)), -np.ones((64, 16)), np.full((64, 16), np.nan)])
+def test_bad_weights(lighting_blocks, weights):
+    with pytest.raises(JaxlmError, match="weights"):
+        bc6h.encode(lighting_blocks[:64], weights=weights)

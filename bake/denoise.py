@@ -59,7 +59,8 @@ left nearly as noisy as it came: there is nothing around it in the atlas to aver
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
+from types import SimpleNamespace
 
 import numba
 import numpy as np
@@ -720,7 +721,8 @@ def _denoise_band(job: _Job, idx: np.ndarray, row0: int, rows: int):
     lighting, t0 = job.lighting, time.perf_counter()
     stochastic, delta = lighting.stochastic[idx], lighting.delta[idx]
     xy = np.asarray(job.samples.texel_xy[idx], np.int64) - np.array([0, row0])
-    samples = replace(job.samples.take(idx), texel_xy=xy, atlas_size=(int(job.samples.atlas_size[0]), rows))
+    samples = SimpleNamespace(normal=job.samples.normal[idx], basis=job.samples.basis[idx], texel_xy=xy,
+                              atlas_size=(int(job.samples.atlas_size[0]), rows))   # what the band's steps read
     chart = job.chart[idx]
     dark = ~np.any(stochastic[:, COLOUR_CHANNELS] > 0, axis=1)
     if not job.known:                        # None, or inf: one round ran

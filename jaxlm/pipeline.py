@@ -61,6 +61,7 @@ from tqdm.auto import tqdm
 
 import jaxlm.merging
 from jaxlm import bc, blocks
+from jaxlm.bc import texel_refine
 from jaxlm.contracts.arrays import fill_index
 from jaxlm.contracts.baked import Baked
 from jaxlm.contracts.channels import CONFIGS, LIGHTING, N_CHANNELS, TEXTURES, is_direction, texture_columns
@@ -159,15 +160,19 @@ def texture_errors(decoded: np.ndarray, original: np.ndarray, direction: bool, c
 
 
 def summarize(textures: dict) -> dict:
-    """Over the eight lighting maps of per-texture errors: the mean RMSLE, the worst map's
-    (name and RMSLE) and its ratio to the mean (the balance: no map sacrificed for another),
-    and the largest relative error."""
-    rmsle = {t: textures[t]["rmsle"] for t in LIGHTING}
-    mean = float(np.mean(list(rmsle.values())))
-    worst = max(rmsle, key=rmsle.get)
-    return {"mean_rmsle_lighting": mean, "worst_rmsle_lighting": float(rmsle[worst]), "worst_map_lighting": worst,
-            "worst_vs_mean_lighting": float(rmsle[worst] / mean) if mean > 0 else 1.0,
+    """Over the eight lighting maps of per-texture errors (numbers only: verify recomputes each):
+    the mean RMSLE, the worst map's and its ratio to the mean (the balance: no map sacrificed for
+    another; `worst_map` names it), and the largest relative error."""
+    rmsle = [textures[t]["rmsle"] for t in LIGHTING]
+    mean = float(np.mean(rmsle))
+    return {"mean_rmsle_lighting": mean, "worst_rmsle_lighting": float(max(rmsle)),
+            "worst_vs_mean_lighting": float(max(rmsle) / mean) if mean > 0 else 1.0,
             "max_rel_err_lighting": float(max(textures[t]["max_rel_err"] for t in LIGHTING))}
+
+
+def worst_map(textures: dict) -> str:
+    """The lighting map of largest RMSLE (report.json "worst_map_lighting")."""
+    return max(LIGHTING, key=lambda t: textures[t]["rmsle"])
 
 
 def balance_summary(report: dict) -> str:
@@ -651,6 +656,15 @@ def _merge_stage(baked: Baked, stages: Stages, *, layout: str, eps: float, abs_t
                       seed=seed, progress=progress), None
 
 
+def encoder_reads(baked: Baked, packing: Packing, layout: str) -> texel_refine.Reads:
+    """The runtime's reads of a layout's packed atlas (jaxlm.bc.texel_refine): every texel and
+    every padding pixel a bilinear tap can read, through the indirection (identity: the
+    rounded-up atlas itself)."""
+    atlas = packing.size if packing.indirection is None else baked.atlas_size
+    readable = shared.reachable_pixels(baked.texel_xy, tapped_pixels(baked), baked.atlas_size, atlas)
+    return texel_refine.runtime_reads(baked.texel_xy, readable, packing.size, packing.indirection, layout)
+
+
 def _optimize(baked: Baked, stages: Stages, *, layout: str, eps: float, abs_tol: float, method: str,
               seed: int, progress: bool, merge: tuple[Merged, BlockSharing | None] | None = None) -> Optimized:
     """One layout of `optimize` (checked options, validated non-empty baked), timed in `stages`;
@@ -670,11 +684,17 @@ def _optimize(baked: Baked, stages: Stages, *, layout: str, eps: float, abs_tol:
 
     encoded, textures = {}, {}
     stages.seconds["encode"] = stages.seconds["decode_errors"] = 0.0
+    with stages.stage("encode"):
+        reads = encoder_reads(baked, packing, layout)
+        weights = texel_refine.read_weights(reads)
     for name in tqdm(TEXTURES, desc="encode", unit="texture", disable=None if progress else True):
         direction, columns = is_direction(name), texture_columns(name)
         with stages.stage("encode"):
             image = packing.values[:, columns][packing.source]                  # (H', W', 3)
-            enc = bc.encode_texture(image, kind="direction" if direction else "lighting")
+            if direction:
+                enc = bc.encode_texture(image, kind="direction")
+            else:   # fitted to every texel (and padding tap) that reads it, then refined
+                enc = texel_refine.encode_read(image, texels[:, columns][reads.rows], reads, weights)[0]
         with stages.stage("decode_errors"):
             decoded = bc.decode_texture(enc)[remap_xy[:, 1], remap_xy[:, 0]]
             textures[name] = {"format": int(enc.dxgi_format), "bytes": int(enc.data.size),
@@ -694,7 +714,8 @@ def _optimize(baked: Baked, stages: Stages, *, layout: str, eps: float, abs_tol:
         "N": n, "M": m, "reduction": 1 - m / n,
         "atlas_size": [w, h], "baked_atlas_size": [int(s) for s in baked.atlas_size],
         "bytes": {"raw_float32": n * N_CHANNELS * 4, **sizes},
-        **summarize(textures), "shaded_dlog2": shaded, "textures": textures, "times_s": stages.seconds,
+        **summarize(textures), "worst_map_lighting": worst_map(textures), "shaded_dlog2": shaded,
+        "textures": textures, "times_s": stages.seconds,
         "merge": merged.stats, "blocks": packing.stats,
     }
     stages.say(f"{bytes_summary(sizes)}; {balance_summary(report)}; shaded error {shaded['max']:.5f}; "

@@ -489,7 +489,7 @@ def distinct_configs(stochastic: np.ndarray) -> list[str]:
                       if not np.array_equal(stochastic[:, config_columns(c)], stochastic[:, config_columns(first)])]
 
 
-def _smooth_stochastic(stochastic: np.ndarray, variance: np.ndarray, samples, chart: np.ndarray,
+def _smooth_stochastic(stochastic: np.ndarray, map_var: np.ndarray, samples, chart: np.ndarray,
                        chart_size: np.ndarray, distinct: list[str],
                        small_chart: int) -> tuple[np.ndarray, np.ndarray]:
     """smooth_charts on a bake's sampled part (N, 30) float32, once per distinct config: its dom
@@ -497,8 +497,8 @@ def _smooth_stochastic(stochastic: np.ndarray, variance: np.ndarray, samples, ch
     other, as texture frames do on curved meshes, still average the same light; the normal stop
     stays) and its dir vectors (weighted by the dom luminance, so a texel's direction counts as
     much as its light, then renormalised); guided by dom and s and their noise variance (from
-    the per-channel variance (N, 30); s's as if its three lobes' noise were fully correlated:
-    they share their rays). samples: jaxlm.baker.types.Samples (normal, basis, texel_xy,
+    map_var (N, 8) float64, each colour map's `map_stderr` squared; s's as if its three lobes'
+    noise were fully correlated: they share their rays). samples: jaxlm.baker.types.Samples (normal, basis, texel_xy,
     atlas_size); chart: int (N,); chart_size: int (N,) its chart's texels in the whole atlas;
     distinct: `distinct_configs` of the whole atlas (the others copy the first's result);
     small_chart: charts of fewer texels are left alone. Returns
@@ -506,7 +506,6 @@ def _smooth_stochastic(stochastic: np.ndarray, variance: np.ndarray, samples, ch
     smoothing, float32 (N, 8) (maps as in `map_stderr`; a b map's scaled as its s)."""
     first = CONFIGS[0]
     u, n = basis_tangents(samples.basis)
-    map_var = map_stderr(variance) ** 2                 # (N, 4 per config)
     guides, rest, guide_var = [], [], []
     for c in distinct:
         level, tangent = basis_free(stochastic[:, map_columns(c, "b0", "b2")].astype(np.float64).reshape(-1, 3, 3), u)
@@ -680,15 +679,14 @@ def denoise_lighting(lighting, samples, *, enabled: bool = True, smooth: bool = 
         lo, hi = max(y0 - halo, 0), min(y1 + halo, int(samples.atlas_size[1]))
         idx = np.sort(by_row[row_start[lo]:row_start[hi]])
         core = (y[idx] >= y0) & (y[idx] < y1)
-        band = _denoise_band(job, idx, lo, hi - lo)
-        rows = idx[core]
+        band = _denoise_band(job, idx, lo, hi - lo, core)
         for into, part in zip((texels, before, after, quiet, lit), band):
-            into[rows] = part[core]
+            into[idx[core]] = part
     lighting.timings["denoise.noise"] = job.timings["noise"]
     if smooth:
-        lighting.timings["denoise.smooth"] = job.timings["smooth"]
-    if oidn is not None:
-        lighting.timings["denoise.oidn"] += job.timings["oidn_clamp"]
+        lighting.timings["denoise.smooth"] = job.timings["smooth"] + job.timings["clamp"]
+    else:
+        lighting.timings["denoise.oidn"] += job.timings["clamp"]
     lighting.noise = NoiseReport.of(before, after, quiet, lit)
     lighting.timings["denoise"] = time.perf_counter() - t0
     return texels
@@ -710,16 +708,18 @@ class _Job:
     guided: bool
     smooth: bool
     noise_target: float
-    timings: dict[str, float] = field(default_factory=lambda: {"noise": 0.0, "smooth": 0.0, "oidn_clamp": 0.0})
+    timings: dict[str, float] = field(default_factory=lambda: {"noise": 0.0, "smooth": 0.0, "clamp": 0.0})
 
 
-def _denoise_band(job: _Job, idx: np.ndarray, row0: int, rows: int):
+def _denoise_band(job: _Job, idx: np.ndarray, row0: int, rows: int, core: np.ndarray):
     """`denoise_lighting`'s per-texel work on the samples idx (m,) int64, which lie in atlas rows
-    row0 .. row0 + rows - 1 (a band and its halo): returns texels float32 (m, 30), the relative
-    standard errors before and after float64 (m, 8), quiet and lit bool (m, 8) (`NoiseReport.of`).
-    Right for the texels at least HALO_ROWS rows inside the band's edges (or the atlas's)."""
+    row0 .. row0 + rows - 1 (a band and its halo), for those of them that core (m,) bool marks
+    (the band: at least HALO_ROWS rows inside the edges of idx's rows, or at the atlas's):
+    returns for them texels float32 (k, 30), the relative standard errors before and after
+    float64 (k, 8), quiet and lit bool (k, 8) (`NoiseReport.of`). The halo is only read by
+    the pooling and the smoothing; all else is per texel and runs on the band alone."""
     lighting, t0 = job.lighting, time.perf_counter()
-    stochastic, delta = lighting.stochastic[idx], lighting.delta[idx]
+    stochastic = lighting.stochastic[idx]
     xy = np.asarray(job.samples.texel_xy[idx], np.int64) - np.array([0, row0])
     samples = SimpleNamespace(normal=job.samples.normal[idx], basis=job.samples.basis[idx], texel_xy=xy,
                               atlas_size=(int(job.samples.atlas_size[0]), rows))   # what the band's steps read
@@ -731,22 +731,25 @@ def _denoise_band(job: _Job, idx: np.ndarray, row0: int, rows: int):
         variance = lighting.variance[idx]
         variance[:, COLOUR_CHANNELS] = pool_variance(variance[:, COLOUR_CHANNELS], ~dark, samples.normal,
                                                      chart, xy, samples.atlas_size, basis=samples.basis)
+    map_se = map_stderr(variance)
+    carried = map_se ** 2
     job.timings["noise"] += time.perf_counter() - t0
-    if job.oidn is None:
-        denoised = stochastic.copy()
-    else:
-        t1 = time.perf_counter()
-        denoised = clamp_to_noise(job.oidn[idx], stochastic, variance)
-        job.timings["oidn_clamp"] += time.perf_counter() - t1
-    carried = map_stderr(variance) ** 2
+    denoised = stochastic if job.oidn is None else job.oidn[idx]
     if job.smooth:
         t1 = time.perf_counter()
-        denoised, carried = _smooth_stochastic(denoised, variance, samples, chart, job.chart_size[idx],
+        if job.oidn is not None:
+            denoised = clamp_to_noise(denoised, stochastic, variance)
+        denoised, carried = _smooth_stochastic(denoised, carried, samples, chart, job.chart_size[idx],
                                                job.distinct, small_chart=2 if job.guided else SMALL_CHART)
-        denoised = clamp_to_noise(denoised, stochastic, variance)
         job.timings["smooth"] += time.perf_counter() - t1
+    stochastic, variance, dark, denoised = stochastic[core], variance[core], dark[core], denoised[core]
+    map_se, carried = map_se[core], carried[core]
+    t1 = time.perf_counter()
+    denoised = clamp_to_noise(denoised, stochastic, variance)
+    job.timings["clamp"] += time.perf_counter() - t1
+    delta = lighting.delta[idx[core]]
     level = map_level(delta.astype(np.float64) + stochastic)   # the texel's light
-    before = relative(map_stderr(variance), level)
+    before = relative(map_se, level)
     quiet = before <= job.noise_target
     denoised = _keep_quiet(denoised, stochastic, quiet)
     # a texel that none of its samples' sampled light reached (under a box, inside a wall)

@@ -7,13 +7,14 @@ lighting maps of the same packed atlas:
 - "before": jaxlm.bc.encode_texture on the packed linear means, every pixel weighted 1 (the
   encode loop of `jaxlm optimize` before jaxlm.bc.texel_refine);
 - "reads": texel_refine.encode_read with steps 0 and no polish (the weighted encoder only);
-- "refine K": texel_refine.refine from the "reads" blocks, K Adam steps then the polish
-  (K = 0: the polish alone); the one `jaxlm optimize` uses is marked *.
+- "refine K": texel_refine.refine from the "reads" blocks, K Adam steps then POLISH rounds of
+  the exact polish (K = 0: the polish alone).
+The row `jaxlm optimize` runs (texel_refine's defaults) is marked *.
 Per row: seconds (the eight maps: encode, or encode + refine), the weighted loss Σ w·(m(d) − ȳ)²
 summed over the maps, each map's texel RMSLE as report.json measures it (every texel against
 the decoded map at its remap_xy), their mean and worst/mean, and with --reference the render
 error of the hq maps (benchmarks.rate_distortion's cameras and measure: mean |Δ log2
-luminance| against the reference bake sampled the same way).
+luminance| against the reference bake sampled the same way; first the float bake's own, the floor).
 
   python -m benchmarks.refine                                  # the GI monastery crop (256², its 1024-spp reference)
   python -m benchmarks.refine --baked .bench_data/monastery_1024.npz --no-render --steps 16
@@ -41,6 +42,7 @@ from jaxlm.studies.data import bench_data
 GI = bench_data() / "rate_distortion" / "monastery_gi_256_64.npz"
 GI_REFERENCE = bench_data() / "rate_distortion" / "monastery_gi_256_1024.npz"
 STEPS = (0, 4, 16, 64)
+POLISH = 1   # polish rounds after the steps of each "refine K" row
 
 
 def packing_of(baked: Baked, layout: str, eps: float):
@@ -84,16 +86,19 @@ def renderer(baked: Baked, reference_bake: Baked, layout: str, eps: float):
     reference = [runtime_lighting(reference_bake, c, SIZE) for c in cameras]
     out = pipeline.optimize(baked, layout=layout, eps=eps, fallback=False, progress=False)
 
-    def render(encoded: dict):
-        candidate = replace(out, textures={**out.textures, **encoded})
+    def render(encoded: dict | None):
+        """None: the float bake itself (the error no encoding can go below)."""
+        candidate = None if encoded is None else replace(out, textures={**out.textures, **encoded})
         return render_error(reference, [runtime_lighting(baked, c, SIZE, candidate) for c in cameras])
     return render
 
 
-def run(baked: Baked, layout: str, eps: float, steps, render=None) -> list[dict]:
-    """The rows (module doc)."""
+def run(baked: Baked, layout: str, eps: float, steps, render=None, padding_weight=None) -> list[dict]:
+    """The rows (module doc); padding_weight: a padding read's weight (None: texel_refine's)."""
     merged, packing = packing_of(baked, layout, eps)
     reads = pipeline.encoder_reads(baked, packing, layout)
+    if padding_weight is not None:
+        reads = replace(reads, weight=np.where(reads.weight == 1.0, 1.0, padding_weight))
     weights = texel_refine.read_weights(reads)
     images = {t: packing.values[:, texture_columns(t)][packing.source] for t in LIGHTING}
     targets = {t: texel_refine.pixel_targets(baked.texels[:, texture_columns(t)][reads.rows], reads, images[t])
@@ -102,17 +107,23 @@ def run(baked: Baked, layout: str, eps: float, steps, render=None) -> list[dict]
     print(f"{len(baked):,} texels, layout {layout} eps {eps:g}: {len(merged.merged):,} merged, atlas "
           f"{packing.size[0]}x{packing.size[1]}, {len(reads.rows):,} reads; load {os.getloadavg()[0]:.2f}", flush=True)
     rows = []
+    if render is not None:
+        floor = render(None)
+        print(f"{'float bake':>12}  render {floor[0]:.5f} (uncompressed: the floor)", flush=True)
+        rows.append({"row": "float bake", "render_dlog2": floor[0], "render_off2": floor[1]})
     start = time.perf_counter()
     before = {t: bc.encode_texture(images[t]) for t in LIGHTING}
     rows.append(row("before", time.perf_counter() - start, baked, packing, before, loss(before), render))
     start = time.perf_counter()
     fitted = {t: bc.encode_texture(targets[t], weights=texel_refine.texel_blocks(weights)) for t in LIGHTING}
     encode_seconds = time.perf_counter() - start
-    rows.append(row("reads", encode_seconds, baked, packing, fitted, loss(fitted), render))
+    default = (texel_refine.DEFAULT_STEPS, texel_refine.DEFAULT_POLISH_ROUNDS)
+    rows.append(row("reads" + "*" * (default == (0, 0)), encode_seconds, baked, packing, fitted, loss(fitted), render))
     for k in steps:
         start = time.perf_counter()
-        refined = {t: texel_refine.refine(fitted[t], targets[t], weights, steps=k) for t in LIGHTING}
-        mark = "*" if k == texel_refine.DEFAULT_STEPS else ""
+        refined = {t: texel_refine.refine(fitted[t], targets[t], weights, steps=k, polish_rounds=POLISH)
+                   for t in LIGHTING}
+        mark = "*" if (k, POLISH) == default else ""
         rows.append(row(f"refine {k}{mark}", encode_seconds + time.perf_counter() - start, baked, packing, refined,
                         loss(refined), render))
     return rows
@@ -128,16 +139,21 @@ def main(argv=None) -> None:
     p.add_argument("--layout", default="optimized", choices=("optimized", "sorted", "identity", BLOCKS))
     p.add_argument("--eps", type=float, default=criterion.DEFAULT_EPS)
     p.add_argument("--steps", type=int, nargs="+", default=list(STEPS), help="refinement steps of the rows")
+    p.add_argument("--padding-weight", type=float, default=texel_refine.PADDING_WEIGHT,
+                   help="how much a padding pixel's read counts against a texel's")
     p.add_argument("--json", help="write the rows here as JSON")
     args = p.parse_args(argv)
     if any(k < 0 for k in args.steps):
         p.error("--steps must be ≥ 0")
+    if not 0 < args.padding_weight <= 1:
+        p.error("--padding-weight must be in (0, 1]")
     baked = Baked.load(args.baked)
     render = renderer(baked, Baked.load(args.reference), args.layout, args.eps) if args.render else None
-    rows = run(baked, args.layout, args.eps, args.steps, render)
+    rows = run(baked, args.layout, args.eps, args.steps, render, args.padding_weight)
     print(f"uptime load: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     if args.json:
         write_json(args.json, {"baked": os.path.basename(args.baked), "layout": args.layout, "eps": args.eps,
+                               "padding_weight": args.padding_weight,
                                "load": os.getloadavg()[0], "rows": rows})
 
 

@@ -41,42 +41,54 @@ from jaxlm.contracts.dds import BC6H_UF16, EncodedTexture
 from jaxlm.contracts.errors import JaxlmError
 from jaxlm.contracts.optimized import packed_pixels
 
-# `refine` options of `jaxlm optimize` (benchmarks/refine.py measures steps against error and time).
-DEFAULT_STEPS = 16
-DEFAULT_POLISH_ROUNDS = 1
+# `refine` options of `jaxlm optimize`: off. benchmarks/refine.py, 16 steps + 1 polish round after
+# the weighted encoder: weighted loss -0.5 % (GI crop 256²), -1.4 % (monastery 512²), -1.3 % (1024²),
+# render error -0.2 %, -1.3 %, -1.5 %, for 2.2x the encode's time (1024²: 13.8 s -> 44.8 s, 8 maps):
+# at 12 M texels that does not fit optimize's 5 min on 2 cores. The weighting by reads is what helps.
+DEFAULT_STEPS = 0
+DEFAULT_POLISH_ROUNDS = 0
 LEARNING_RATE = 256.0   # on the 16-bit interpolation scale, as bc6h.encode's
 CHUNK = 16384
+# How much a padding pixel's read counts against a texel's: a bilinear tap gives a pixel beside
+# a straight chart edge 1/8 of the weight an interior texel gets, integrated over the chart
+# (the tent's ∫ over the half texel beyond the edge); benchmarks/refine.py --padding-weight.
+PADDING_WEIGHT = 0.125
 
 
 @dataclass
 class Reads:
     """The runtime's reads of a packed atlas of size (W', H'): rows int64 (K,), the baked texel
     each read shows (the nearest for a padding pixel); pixel int64 (K,), the packed pixel it
-    fetches, flat (y·W' + x); size (W', H')."""
+    fetches, flat (y·W' + x); size (W', H'); weight float64 (K,) or None (all 1): how much each
+    read counts (a texel 1, a padding pixel PADDING_WEIGHT)."""
 
     rows: np.ndarray
     pixel: np.ndarray
     size: tuple[int, int]
+    weight: np.ndarray | None = None
 
 
 def runtime_reads(texel_xy: np.ndarray, readable: np.ndarray, size, indirection: np.ndarray | None = None,
-                  layout: str | None = None) -> Reads:
+                  layout: str | None = None, padding_weight: float = PADDING_WEIGHT) -> Reads:
     """The reads (module doc) of a packed atlas of size (W', H').
 
     texel_xy int (N, 2): the baked texels' pixels; readable bool (H, W): the original-atlas
     pixels a tap can read (for the identity layout, no indirection, the W'×H' atlas itself);
-    indirection uint16 and its layout name as in jaxlm.contracts.optimized.packed_pixels.
+    indirection uint16 and its layout name as in jaxlm.contracts.optimized.packed_pixels;
+    padding_weight: each padding pixel's read weight (a texel's is 1).
     """
     readable = np.asarray(readable, bool)
     height, width = readable.shape
     y, x = np.nonzero(readable)
     rows = fill_index(texel_xy, (width, height))[y, x]
+    texel = (texel_xy[rows, 0] == x) & (texel_xy[rows, 1] == y)
+    weight = np.where(texel, 1.0, padding_weight)
     if indirection is not None:
         x, y = packed_pixels(indirection, layout, x, y)
     w, h = (int(s) for s in size)
     if len(x) and (x.max() >= w or y.max() >= h):
         raise JaxlmError(f"runtime_reads: a read falls outside the {w}x{h} packed atlas")
-    return Reads(rows.astype(np.int64), y.astype(np.int64) * w + x, (w, h))
+    return Reads(rows.astype(np.int64), y.astype(np.int64) * w + x, (w, h), weight)
 
 
 def pixel_weights(remap_xy: np.ndarray, size) -> np.ndarray:
@@ -89,14 +101,15 @@ def pixel_weights(remap_xy: np.ndarray, size) -> np.ndarray:
 
 
 def read_weights(reads: Reads) -> np.ndarray:
-    """`pixel_weights` of `reads`: float32 (H', W')."""
-    return _counts(reads.pixel, reads.size)
+    """`pixel_weights` of `reads`, each read counting its weight: float32 (H', W')."""
+    return _counts(reads.pixel, reads.size, reads.weight)
 
 
-def _counts(pixel: np.ndarray, size) -> np.ndarray:
-    """Occurrences of each flat pixel int64 (K,) in an atlas of size (W', H'): float32 (H', W')."""
+def _counts(pixel: np.ndarray, size, weight=None) -> np.ndarray:
+    """Occurrences (or summed weights) of each flat pixel int64 (K,) in an atlas of size
+    (W', H'): float32 (H', W')."""
     w, h = size
-    return np.bincount(pixel, minlength=w * h).astype(np.float32).reshape(h, w)
+    return np.bincount(pixel, weights=weight, minlength=w * h).astype(np.float32).reshape(h, w)
 
 
 def log_value(x: np.ndarray) -> np.ndarray:
@@ -106,14 +119,16 @@ def log_value(x: np.ndarray) -> np.ndarray:
 
 def pixel_targets(values: np.ndarray, reads: Reads, unread: np.ndarray) -> np.ndarray:
     """The value each packed pixel should hold: float32 (H', W', 3), 2^ȳ − 1 with ȳ the mean of
-    m(values) over its reads (values float (K, 3), one row per read, accumulated in float64);
-    `unread` (H', W', 3) where no read fetches the pixel (its value matters to no one)."""
+    m(values) over its reads, weighted by their weights (values float (K, 3), one row per read,
+    accumulated in float64); `unread` (H', W', 3) where no read fetches the pixel (its value
+    matters to no one)."""
     w, h = reads.size
-    count = np.bincount(reads.pixel, minlength=w * h)
+    weight = np.ones(len(reads.pixel)) if reads.weight is None else reads.weight
+    count = np.bincount(reads.pixel, weights=weight, minlength=w * h)
     out = np.asarray(unread, np.float32).reshape(-1, 3).copy()
     read = count > 0
     for c in range(3):
-        total = np.bincount(reads.pixel, weights=log_value(values[:, c]), minlength=w * h)
+        total = np.bincount(reads.pixel, weights=weight * log_value(values[:, c]), minlength=w * h)
         out[read, c] = np.exp2(total[read] / count[read]) - 1.0
     return out.reshape(h, w, 3)
 

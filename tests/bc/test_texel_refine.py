@@ -29,8 +29,8 @@ def test_runtime_reads_follow_the_indirection():
     reads = texel_refine.runtime_reads(texel_xy, readable, (2, 2), ind)
     assert reads.rows[[0, 2, 3]].tolist() == [0, 1, 2]
     assert reads.pixel.tolist() == [2 * y + x for x, y in ind[[0, 0, 0, 3], [0, 1, 2, 3]]]
-    weights = texel_refine.read_weights(reads)
-    assert weights.sum() == 4
+    assert reads.weight.tolist() == [1, texel_refine.PADDING_WEIGHT, 1, 1]
+    assert texel_refine.read_weights(reads).sum() == 3 + texel_refine.PADDING_WEIGHT
     block = np.zeros((1, 1, 2), np.uint16)
     block[0, 0] = (1, 0)   # the one original block lives at packed block (1, 0)
     reads = texel_refine.runtime_reads(texel_xy, readable, (8, 4), block, BLOCKS)
@@ -97,8 +97,8 @@ def test_refine_never_makes_a_block_worse_and_helps():
 
 def test_encode_read_is_deterministic_and_beats_the_unweighted_encode():
     reads, values, image = random_layout(seed=2)
-    a, stats = texel_refine.encode_read(image, values, reads, steps=8)   # the compilations of the test above
-    b, _ = texel_refine.encode_read(image.copy(), values.copy(), reads, steps=8)
+    a, stats = texel_refine.encode_read(image, values, reads, steps=8, polish_rounds=1)   # compiled above
+    b, _ = texel_refine.encode_read(image.copy(), values.copy(), reads, steps=8, polish_rounds=1)
     np.testing.assert_array_equal(a.data, b.data)
     assert stats["loss_refined"] <= stats["loss_encoded"]
     plain = encode_texture(image, "lighting", iterations=1, polish_rounds=0, refine_steps=0)

@@ -606,7 +606,8 @@ class NoiseReport:
                 for name, b, a, k in zip(self.maps, self.before, self.after, self.kept)]
 
 
-BAND_TEXELS = 1 << 19   # texels per band of atlas rows the denoiser works on (plus its halo)
+BAND_TEXELS = 1 << 18   # texels per band of atlas rows the denoiser works on (plus its halo):
+# ~2.3 kB of working memory each, ~0.9 GB with a 3500-texel-wide atlas's halo
 # Rows beyond a band that its results read: the variance pooling's 5x5 (2 rows), then the
 # a-trous levels' 5x5 taps 1, 2, 4, ... rows apart (2 (2^L - 1) rows)
 HALO_ROWS = 2 + 2 * (2 ** SMOOTH_LEVELS - 1)
@@ -668,7 +669,7 @@ def denoise_lighting(lighting, samples, *, enabled: bool = True, smooth: bool = 
                KEEP_REL_SE if noise_target is None else noise_target)
     n = len(stochastic)
     texels = np.empty_like(stochastic)
-    before, after = np.empty((n, 8)), np.empty((n, 8))
+    before, after = np.empty((n, 8), np.float32), np.empty((n, 8), np.float32)   # as NoiseReport stores them
     quiet, lit = np.empty((n, 8), bool), np.empty((n, 8), bool)
     y = np.asarray(samples.texel_xy[:, 1], np.int64)
     by_row = np.argsort(y, kind="stable")

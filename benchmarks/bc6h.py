@@ -33,7 +33,7 @@ import numpy as np
 
 from jaxlm import bc
 from jaxlm.bc import bc6h, bc6h_modes, layout
-from jaxlm.bc.encoding import PRESETS
+from jaxlm.bc.encoding import PRESETS, encode_blocks
 from jaxlm.bc.synthetic import direction_image, hdr_scene_image, lighting_image
 from jaxlm.contracts.arrays import fill_index
 from jaxlm.contracts.baked import Baked
@@ -89,7 +89,7 @@ def ispc_encode(image: np.ndarray, profile: str) -> bytes:
 
 def jaxlm_encode(image: np.ndarray, preset: str) -> bytes:
     """BC6H (UF16) blocks of float32 (H, W, 3), sides multiples of 4, with a `jaxlm encode` preset."""
-    return bc6h_modes.encode(bc.image_to_blocks(image), **PRESETS[preset]).tobytes()
+    return encode_blocks(bc.image_to_blocks(image), preset).tobytes()
 
 
 def bcdec(data: bytes, h: int, w: int) -> np.ndarray:
@@ -439,7 +439,7 @@ def reference_table(baked, side, n_blocks, grid, radius, seed):
     print(f"{'data':12s} {'best RMSLE':>11s} {'ref RMSLE':>10s} {'above ref':>10s} "
           f"{'blocks worse':>13s}")
     for name, blocks in pools:
-        best = bc6h_modes.encode(blocks, **PRESETS["best"])
+        best = encode_blocks(blocks, "best")
         err_best = block_sq_error(best, blocks)
         err_wide = block_sq_error(bc6h_modes.encode(blocks, **wide), blocks)
         err_11 = exhaustive_reference(blocks, [], grid, radius)

@@ -4,7 +4,7 @@
 image is sanitized once (NaN/Inf/over 65504 and, for UF16, negatives are counted, warned and
 replaced), the chain is box-filtered from the clean image in linear light, every level is
 padded to whole blocks by edge replication, and all levels' blocks go through the encoder
-in one call (one compiled chunk shape).
+of the quality preset in one call.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from jaxlm.bc import bc6h, bc6h_modes, blocks_to_image, image_to_blocks, log_error
+from jaxlm.bc import bc6h, bc6h_compiled, bc6h_modes, blocks_to_image, image_to_blocks, log_error
 from jaxlm.bc.images import read_image
 from jaxlm.bc.mipped_dds import chain_bytes
 from jaxlm.bc.mips import mip_chain, pad_to_blocks
@@ -26,17 +26,24 @@ ALL_MODES = tuple(range(1, 15))
 # The modes that won at least 1% of the blocks of the benchmark's lightmaps and HDR images
 # with every mode tried (4, 5, 8, 9 and 14 won under 0.5%): fast tries only these.
 FAST_MODES = (1, 2, 3, 6, 7, 10, 11, 12, 13)
-# bc6h_modes.encode options of each quality preset (benchmarks/bc6h.py measures them):
-# fast fits mode 11 once and FAST_MODES without refits in each block's best-estimated
-# partition; default refines mode 11 (LS, polish, optax) and tries 2 partitions with one
-# refit round; best searches 8 partitions, refits each mode's quantized endpoints, refines
-# mode 11 longer.
+# Each quality preset: (encoder, its options); benchmarks/bc6h.py measures them.
+# fast and default run the compiled encoder (bc6h_compiled). fast: mode 11 from the block's
+# principal axis with one LS refit, modes 12-13 quantized from it, FAST_MODES in the
+# best-estimated partition, the highest-precision mode that stores it unclamped (and any
+# clamped one above it), and no two-region search for blocks whose one-region error is
+# already below 3e-3 (squared log error summed over the block's 48 values). default: 3
+# axis starts, LS refit and ±1 polish for every one-region mode, all modes in the 2 best
+# partitions, two LS rounds each, skipped below 1e-3. best: the JAX encoder
+# (bc6h_modes): 8 partitions, every mode, refits, optax refinement of mode 11.
 PRESETS = {
-    "fast": dict(modes=FAST_MODES, partitions=1, rounds=0, iterations=1, polish_rounds=0,
-                 refine_steps=0),
-    "default": dict(modes=ALL_MODES, partitions=2, rounds=1),
-    "best": dict(modes=ALL_MODES, partitions=8, rounds=2, refits=1, iterations=3,
-                 polish_rounds=3, refine_steps=16),
+    "fast": ("compiled", dict(modes=FAST_MODES, partitions=1, mode_budget=1, skip_below=3e-3,
+                              axis_starts=1, iterations=1, polish=False, rounds=0,
+                              fit_iterations=1)),
+    "default": ("compiled", dict(modes=ALL_MODES, partitions=2, mode_budget=1,
+                                 skip_below=1e-3, axis_starts=3, iterations=1, polish=True,
+                                 rounds=1, fit_iterations=2)),
+    "best": ("jax", dict(modes=ALL_MODES, partitions=8, rounds=2, refits=1, iterations=3,
+                         polish_rounds=3, refine_steps=16)),
 }
 FORMATS = {"uf16": BC6H_UF16, "sf16": BC6H_SF16}
 
@@ -79,13 +86,24 @@ def encode_image(image: np.ndarray, *, quality: str = "default", mips: bool = Tr
     bc6h.warn_counts(stats, "encode")
     levels = mip_chain(clean) if mips else [clean]
     blocks = [image_to_blocks(pad_to_blocks(level)) for level in levels]
-    data = bc6h_modes.encode(np.concatenate(blocks), signed=signed, progress=progress,
-                             **PRESETS[quality])
+    data = encode_blocks(np.concatenate(blocks), quality, signed=signed, progress=progress)
     ends = np.cumsum([0] + [len(b) for b in blocks])
     payloads = [data[s:e].reshape(-1) for s, e in zip(ends[:-1], ends[1:])]
     height, width = image.shape[:2]
     return EncodedImage(payloads, width, height, FORMATS[format],
                         level_rmsle(payloads[0], clean, signed), stats)
+
+
+def encode_blocks(blocks: np.ndarray, quality: str, *, signed: bool = False,
+                  progress: bool = False) -> np.ndarray:
+    """4×4 blocks float (B,16,3) → BC6H uint8 (B,16) with the encoder and options of the
+    `quality` preset (PRESETS)."""
+    if quality not in PRESETS:
+        raise JaxlmError(f"encode: quality must be one of {tuple(PRESETS)}, got {quality!r}")
+    encoder, options = PRESETS[quality]
+    if encoder == "compiled":
+        return bc6h_compiled.encode(blocks, signed=signed, **options)
+    return bc6h_modes.encode(blocks, signed=signed, progress=progress, **options)
 
 
 def level_rmsle(payload: np.ndarray, original: np.ndarray, signed: bool) -> float:

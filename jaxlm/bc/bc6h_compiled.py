@@ -1,0 +1,632 @@
+"""Compiled (numba) BC6H encoder for every mode: the `fast` and `default` presets of
+`jaxlm encode`.
+
+The same search as the JAX encoder (bc6h.py, bc6h_modes.py), written per block and run in
+parallel over blocks, because XLA's CPU code for it is memory-bound (it materializes every
+candidate's (3,16,B) arrays): mode 11 from endpoints along the principal axis, weighted LS
+refits (secant weights) and an exact ±1 polish; modes 12-14 from its endpoints, shrunk into
+their delta range; modes 1-10 in each block's best-estimated partitions (the closed-form
+estimate of bc6h_modes.partition_estimates: per subset the spread off its principal axis
+plus the 8-level quantization along it), each subset fitted at full precision, then
+quantized in every mode with the deltas clamped.
+
+Every candidate is scored on the decoder's exact integer arithmetic; the metric of a decoded
+value is looked up in a table over all 31744 non-negative half bit patterns (the decoder's
+output is one of them), so scoring costs no log2. Errors are summed in float64.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from jaxlm.bc import bc6h, layout
+from jaxlm.contracts.errors import JaxlmError
+
+_W3 = layout.WEIGHTS3.astype(np.int64)
+_W4 = layout.WEIGHTS4.astype(np.int64)
+_PARTITIONS = layout.PARTITIONS.astype(np.int64)
+_ANCHOR2 = layout.ANCHOR2.astype(np.int64)
+_SUBSET1_COUNT = layout.PARTITIONS.sum(1).astype(np.int64)
+_SUBSET1 = np.array([np.flatnonzero(row).tolist() + [0] * (16 - row.sum())
+                     for row in layout.PARTITIONS], np.int64)   # (32,16): subset-1 texels first
+_BITS = np.array([0] + [layout.MODES[n].endpoint_bits for n in range(1, 15)], np.int64)
+_DELTA_HI = np.array([[0, 0, 0]] + [[(1 << (d - 1)) - 1 for d in layout.MODES[n].delta_bits]
+                                     for n in range(1, 15)], np.int64)
+_TRANSFORMED = np.array([False] + [layout.MODES[n].transformed for n in range(1, 15)])
+FULL_BITS = 16
+# Packing tables per mode (row 0 unused): mode field, its width, and the header's (field,
+# bit) pairs in stream order (layout.Mode), padded to 82.
+_MODE_VALUE = np.array([0] + [layout.MODES[n].mode_value for n in range(1, 15)], np.int64)
+_MODE_WIDTH = np.array([0] + [layout.MODES[n].mode_bits for n in range(1, 15)], np.int64)
+_HEADER_LEN = np.array([0] + [len(layout.MODES[n].header_fields) for n in range(1, 15)], np.int64)
+_HEADER_FIELD = np.zeros((15, 82), np.int64)
+_HEADER_BIT = np.zeros((15, 82), np.int64)
+for _n in range(1, 15):
+    _HEADER_FIELD[_n, :_HEADER_LEN[_n]] = layout.MODES[_n].header_fields
+    _HEADER_BIT[_n, :_HEADER_LEN[_n]] = layout.MODES[_n].header_bits
+# Read-only constants of the searches: texels all in subset 0; palette sizes per texel (one
+# region; two regions, the anchors limited to the first half, per partition); no delta limit.
+_ONE_SUBSET = np.zeros(16, np.int64)
+_ALL16 = np.full(16, 16, np.int64)
+_ALL8 = np.full(16, 8, np.int64)
+_ANCHOR_LIMIT = np.full((32, 16), 8, np.int64)
+_ANCHOR_LIMIT[:, 0] = 4
+_ANCHOR_LIMIT[np.arange(32), layout.ANCHOR2] = 4
+_NO_LIMIT = np.full(3, -1, np.int64)
+_NEIGHBOURS = np.array([(a, b) for a in (-1, 0, 1) for b in (-1, 0, 1)], np.int64)
+
+
+def metric_table(metric: str) -> np.ndarray:
+    """float64 (31744,): the metric (log2(1+x) or x) of each non-negative half bit pattern
+    0..0x7BFF, the values BC6H's finish-unquantize can produce."""
+    value = np.arange(0x7C00, dtype=np.uint16).view(np.float16).astype(np.float64)
+    return np.log2(1.0 + value) if metric == "log" else value
+
+
+@numba.njit(cache=True)
+def _block_targets(x, half, signed, log, target, interp, tangent):
+    """Per-texel targets of one sanitized block x float32 (16,3) with its half bit patterns
+    half uint16 (16,3), as bc6h._targets, into float64 (16,3) arrays: the metric value, the
+    interpolation-scale value and the metric's squared slope along that scale (≥ 1e-16)."""
+    scale = 32.0 if signed else 64.0
+    for t in range(16):
+        for c in range(3):
+            v = np.float64(x[t, c])
+            bits = np.int64(half[t, c]) & 0x7FFF
+            sign = -1.0 if v < 0 else (1.0 if v > 0 else 0.0)
+            interp[t, c] = sign * bits * (scale / 31.0)
+            dvalue = 2.0 ** (max(bits >> 10, 1) - 25.0) * (31.0 / scale)
+            if log:
+                target[t, c] = sign * np.log2(1.0 + abs(v))
+                dvalue /= (1.0 + abs(v)) * np.log(2.0)
+            else:
+                target[t, c] = v
+            tangent[t, c] = dvalue * dvalue
+
+
+# ---------------------------------------------------------------- decoder arithmetic
+
+@numba.njit(cache=True)
+def _qmax(signed, bits):
+    return (1 << (bits - 1)) - 1 if signed else (1 << bits) - 1
+
+
+@numba.njit(cache=True)
+def _unquantize(q, signed, bits):
+    """One `bits`-bit endpoint → the interpolation scale (layout.unquantize)."""
+    if not signed:
+        if bits >= 15 or q == 0:
+            return q
+        if q == (1 << bits) - 1:
+            return 0xFFFF
+        return ((q << 16) + 0x8000) >> bits
+    if bits >= 16:
+        return q
+    mag = abs(q)
+    if mag == 0:
+        return 0
+    u = 0x7FFF if mag >= (1 << (bits - 1)) - 1 else ((mag << 15) + 0x4000) >> (bits - 1)
+    return -u if q < 0 else u
+
+
+@numba.njit(cache=True)
+def _decoded_metric(v, signed, table):
+    """Metric of the decoded value of interpolated v (finish-unquantize, then `table`)."""
+    mag = (abs(v) * 31) >> (5 if signed else 6)
+    return -table[mag] if v < 0 else table[mag]
+
+
+@numba.njit(cache=True)
+def _quantize(e, signed, bits):
+    """Continuous endpoint on the interpolation scale → nearest `bits`-bit endpoint."""
+    step = 2.0 ** (16 - bits)
+    offset = 0.0 if bits >= 16 else step / 2
+    if not signed and e < 0:
+        e = 0.0
+    mag = min(max(np.floor((abs(e) - offset) / step + 0.5), 0.0), _qmax(signed, bits))
+    mag = np.int64(mag)
+    return -mag if e < 0 else mag
+
+
+@numba.njit(cache=True)
+def _palette(q0, q1, signed, bits, weights, table, out):
+    """Metric of the decoded palette of endpoints int64 (3,) into out float64 (K,3)."""
+    for c in range(3):
+        u0 = _unquantize(q0[c], signed, bits)
+        u1 = _unquantize(q1[c], signed, bits)
+        for k in range(len(weights)):
+            w = weights[k]
+            out[k, c] = _decoded_metric((u0 * (64 - w) + u1 * w + 32) >> 6, signed, table)
+
+
+@numba.njit(cache=True)
+def _pick(pal0, pal1, subset, limit, target, index):
+    """Each texel's best entry of its subset's palette (pal0/pal1 float64 (K,3)), among the
+    first limit[t] entries: writes index int64 (16,), returns the block's squared error."""
+    total = 0.0
+    for t in range(16):
+        pal = pal1 if subset[t] else pal0
+        best, chosen = np.inf, 0
+        for k in range(limit[t]):
+            d0 = target[t, 0] - pal[k, 0]
+            d1 = target[t, 1] - pal[k, 1]
+            d2 = target[t, 2] - pal[k, 2]
+            err = d0 * d0 + d1 * d1 + d2 * d2
+            if err < best:
+                best, chosen = err, k
+        index[t] = chosen
+        total += best
+    return total
+
+
+@numba.njit(cache=True)
+def _refit(q0, q1, bits, weights, index, subset, s, target, interp, tangent, signed, table,
+           e0, e1):
+    """Weighted LS endpoints (into e0, e1 float64 (3,)) of subset s's texels for the
+    fractions of their indices, weights = the metric's squared secant slope between target
+    and current decoded value (tangent when closer than a 10-bit step), as
+    bc6h._secant_weights; e0, e1 are kept where the system is singular."""
+    for c in range(3):
+        u0 = _unquantize(q0[c], signed, bits)
+        u1 = _unquantize(q1[c], signed, bits)
+        a11 = a12 = a22 = r1 = r2 = 0.0
+        for t in range(16):
+            if subset[t] != s:
+                continue
+            w = weights[index[t]]
+            v = (u0 * (64 - w) + u1 * w + 32) >> 6
+            du = v - interp[t, c]
+            weight = tangent[t, c]
+            if abs(du) > 64.0:
+                secant = (_decoded_metric(v, signed, table) - target[t, c]) / du
+                weight = max(weight, secant * secant)
+            f = w / 64.0
+            g = 1.0 - f
+            a11 += weight * g * g
+            a12 += weight * g * f
+            a22 += weight * f * f
+            r1 += weight * g * interp[t, c]
+            r2 += weight * f * interp[t, c]
+        det = a11 * a22 - a12 * a12
+        if det > 1e-4 * a11 * a22 and det > 0:
+            e0[c] = (a22 * r1 - a12 * r2) / det
+            e1[c] = (a11 * r2 - a12 * r1) / det
+
+
+@numba.njit(cache=True)
+def _principal_extremes(interp, subset, s, iterations, e0, e1):
+    """Endpoints (into e0, e1 float64 (3,)) at subset s's extreme projections on its
+    principal axis (power iteration from the bounding-box diagonal); the mean if empty."""
+    n, m0, m1, m2 = 0, 0.0, 0.0, 0.0
+    lo0 = lo1 = lo2 = np.inf
+    hi0 = hi1 = hi2 = -np.inf
+    for t in range(16):
+        if subset[t] == s:
+            n += 1
+            x, y, z = interp[t, 0], interp[t, 1], interp[t, 2]
+            m0, m1, m2 = m0 + x, m1 + y, m2 + z
+            lo0, lo1, lo2 = min(lo0, x), min(lo1, y), min(lo2, z)
+            hi0, hi1, hi2 = max(hi0, x), max(hi1, y), max(hi2, z)
+    if n == 0:
+        e0[:] = 0.0
+        e1[:] = 0.0
+        return
+    m0, m1, m2 = m0 / n, m1 / n, m2 / n
+    sxx = sxy = sxz = syy = syz = szz = 0.0
+    for t in range(16):
+        if subset[t] == s:
+            x, y, z = interp[t, 0] - m0, interp[t, 1] - m1, interp[t, 2] - m2
+            sxx, sxy, sxz = sxx + x * x, sxy + x * y, sxz + x * z
+            syy, syz, szz = syy + y * y, syz + y * z, szz + z * z
+    a0, a1, a2 = hi0 - lo0 + 1e-3, hi1 - lo1 + 1e-3, hi2 - lo2 + 1e-3
+    for _ in range(iterations):
+        x = sxx * a0 + sxy * a1 + sxz * a2 + 1e-6 * a0
+        y = sxy * a0 + syy * a1 + syz * a2 + 1e-6 * a1
+        z = sxz * a0 + syz * a1 + szz * a2 + 1e-6 * a2
+        norm = np.sqrt(x * x + y * y + z * z)
+        a0, a1, a2 = x / norm, y / norm, z / norm
+    pmin, pmax = np.inf, -np.inf
+    for t in range(16):
+        if subset[t] == s:
+            p = (interp[t, 0] - m0) * a0 + (interp[t, 1] - m1) * a1 + (interp[t, 2] - m2) * a2
+            pmin, pmax = min(pmin, p), max(pmax, p)
+    e0[0], e0[1], e0[2] = m0 + pmin * a0, m1 + pmin * a1, m2 + pmin * a2
+    e1[0], e1[1], e1[2] = m0 + pmax * a0, m1 + pmax * a1, m2 + pmax * a2
+
+
+# ---------------------------------------------------------------- one region (modes 11-14)
+
+@numba.njit(cache=True)
+def _quantize_pair(e0, e1, signed, bits, limit, q0, q1):
+    """Continuous endpoints (3,) → `bits`-bit q0, q1 int64 (3,), moved toward each other
+    until |q1 − q0| ≤ limit (3,) per channel (keeping the pair's middle); no limit when
+    limit[0] < 0."""
+    for c in range(3):
+        a, b = _quantize(e0[c], signed, bits), _quantize(e1[c], signed, bits)
+        if limit[0] >= 0:
+            d = b - a
+            over = max(abs(d) - limit[c], 0)
+            sign = 1 if d > 0 else (-1 if d < 0 else 0)
+            a, b = a + sign * ((over + 1) // 2), b - sign * (over // 2)
+        q0[c], q1[c] = a, b
+
+
+@numba.njit(cache=True)
+def _polish(q0, q1, bits, index, limit, target, signed, table):
+    """Exact search over each channel's endpoint pairs within ±1, indices fixed (the error
+    separates per channel); q0, q1 int64 (3,) updated in place. limit as _quantize_pair."""
+    top = _qmax(signed, bits)
+    bottom = -top if signed else 0
+    for c in range(3):
+        best, b0, b1 = np.inf, q0[c], q1[c]
+        for n in range(9):
+            c0 = min(max(q0[c] + _NEIGHBOURS[n, 0], bottom), top)
+            c1 = min(max(q1[c] + _NEIGHBOURS[n, 1], bottom), top)
+            if limit[0] >= 0 and abs(c1 - c0) > limit[c]:
+                continue
+            u0, u1 = _unquantize(c0, signed, bits), _unquantize(c1, signed, bits)
+            err = 0.0
+            for t in range(16):
+                w = _W4[index[t]]
+                d = _decoded_metric((u0 * (64 - w) + u1 * w + 32) >> 6, signed, table) - target[t, c]
+                err += d * d
+            if err < best:
+                best, b0, b1 = err, c0, c1
+        q0[c], q1[c] = b0, b1
+
+
+@numba.njit(cache=True)
+def _fit_one_region(mode, e0, e1, start, rounds, polish, target, interp, tangent, signed,
+                    table, q0, q1, index):
+    """Mode `mode` (11-14) from continuous endpoints e0, e1 (3,): quantize (into the delta
+    range), then `rounds` of LS refit and, if `polish`, a ±1 polish, keeping the best.
+    A finite `start` is the error of the quantized q0, q1, index passed in (not scored
+    again). Writes q0, q1 int64 (3,) and index int64 (16,); returns the best's error."""
+    bits = _BITS[mode]
+    limit = _DELTA_HI[mode] if _TRANSFORMED[mode] else _NO_LIMIT
+    zeros, full = _ONE_SUBSET, _ALL16
+    pal = np.empty((16, 3))
+    c0, c1, t0, t1 = e0.copy(), e1.copy(), np.empty(3, np.int64), np.empty(3, np.int64)
+    ti = np.empty(16, np.int64)
+    best = start
+    if not np.isfinite(start):
+        _quantize_pair(c0, c1, signed, bits, limit, q0, q1)
+        _palette(q0, q1, signed, bits, _W4, table, pal)
+        best = _pick(pal, pal, zeros, full, target, index)
+    for _ in range(rounds):
+        n0, n1 = c0.copy(), c1.copy()
+        _refit(q0, q1, bits, _W4, index, zeros, 0, target, interp, tangent, signed, table,
+               n0, n1)
+        _quantize_pair(n0, n1, signed, bits, limit, t0, t1)
+        _palette(t0, t1, signed, bits, _W4, table, pal)
+        err = _pick(pal, pal, zeros, full, target, ti)
+        if err < best:
+            best, c0, c1 = err, n0, n1
+            q0[:], q1[:], index[:] = t0, t1, ti
+        if polish:
+            t0[:], t1[:] = q0, q1
+            _polish(t0, t1, bits, index, limit, target, signed, table)
+            _palette(t0, t1, signed, bits, _W4, table, pal)
+            err = _pick(pal, pal, zeros, full, target, ti)
+            if err < best:
+                best = err
+                q0[:], q1[:], index[:] = t0, t1, ti
+    return best
+
+
+@numba.njit(cache=True)
+def _axis_start(target, interp, tangent, signed, table, fractions, q0, q1, index, e0, e1):
+    """Mode-11 endpoints at `fractions` (F,2) of the block's extent along its principal axis,
+    the best scored: writes q0, q1, index and its continuous e0, e1; returns its error."""
+    everyone, full = _ONE_SUBSET, _ALL16
+    lo, hi = np.empty(3), np.empty(3)
+    _principal_extremes(interp, everyone, 0, 6, lo, hi)
+    pal = np.empty((16, 3))
+    t0, t1, ti = np.empty(3, np.int64), np.empty(3, np.int64), np.empty(16, np.int64)
+    c0, c1 = np.empty(3), np.empty(3)
+    best = np.inf
+    for f in range(len(fractions)):
+        for c in range(3):
+            c0[c] = lo[c] + fractions[f, 0] * (hi[c] - lo[c])
+            c1[c] = lo[c] + fractions[f, 1] * (hi[c] - lo[c])
+        _quantize_pair(c0, c1, signed, 10, _NO_LIMIT, t0, t1)
+        _palette(t0, t1, signed, 10, _W4, table, pal)
+        err = _pick(pal, pal, everyone, full, target, ti)
+        if err < best:
+            best = err
+            q0[:], q1[:], index[:], e0[:], e1[:] = t0, t1, ti, c0, c1
+    return best
+
+
+# ---------------------------------------------------------------- two regions (modes 1-10)
+
+@numba.njit(cache=True)
+def _scatter_cost(m, n):
+    """A subset's estimated error from its moments m float64 (9,) (sums of x, y, z, xx, xy,
+    xz, yy, yz, zz of the deviations) over n texels: trace − largest eigenvalue of its
+    scatter matrix plus 1/49 of that eigenvalue (power iteration, 3 steps from (1,1,1))."""
+    inv = 1.0 / max(n, 1.0)
+    sxx = m[3] - m[0] * m[0] * inv
+    sxy = m[4] - m[0] * m[1] * inv
+    sxz = m[5] - m[0] * m[2] * inv
+    syy = m[6] - m[1] * m[1] * inv
+    syz = m[7] - m[1] * m[2] * inv
+    szz = m[8] - m[2] * m[2] * inv
+    x = y = z = 1.0
+    for _ in range(3):   # unnormalized (float64 has the range): one division at the end
+        x, y, z = sxx * x + sxy * y + sxz * z, sxy * x + syy * y + syz * z, sxz * x + syz * y + szz * z
+    norm = x * x + y * y + z * z
+    along = (x * (sxx * x + sxy * y + sxz * z) + y * (sxy * x + syy * y + syz * z)
+             + z * (sxz * x + syz * y + szz * z)) / norm if norm > 0 else 0.0
+    return max(sxx + syy + szz - along, 0.0) + along / 49.0
+
+
+@numba.njit(cache=True)
+def _partition_estimates(interp, moments, sums, out):
+    """Estimated two-region error of each of the 32 partitions into out float64 (32,), as
+    bc6h_modes.partition_estimates (per subset `_scatter_cost`), from the block's texels'
+    moments about its mean; moments (16,9) and sums (3,9) float64 are scratch."""
+    mean0 = mean1 = mean2 = 0.0
+    for t in range(16):
+        mean0 += interp[t, 0]
+        mean1 += interp[t, 1]
+        mean2 += interp[t, 2]
+    mean0, mean1, mean2 = mean0 / 16.0, mean1 / 16.0, mean2 / 16.0
+    for t in range(16):
+        x, y, z = interp[t, 0] - mean0, interp[t, 1] - mean1, interp[t, 2] - mean2
+        moments[t, 0], moments[t, 1], moments[t, 2] = x, y, z
+        moments[t, 3], moments[t, 4], moments[t, 5] = x * x, x * y, x * z
+        moments[t, 6], moments[t, 7], moments[t, 8] = y * y, y * z, z * z
+    total = sums[0]
+    total[:] = 0.0
+    for t in range(16):
+        for k in range(9):
+            total[k] += moments[t, k]
+    part, rest = sums[1], sums[2]
+    for p in range(32):
+        part[:] = 0.0
+        n1 = _SUBSET1_COUNT[p]
+        for j in range(n1):
+            t = _SUBSET1[p, j]
+            for k in range(9):
+                part[k] += moments[t, k]
+        for k in range(9):
+            rest[k] = total[k] - part[k]
+        out[p] = _scatter_cost(rest, 16.0 - n1) + _scatter_cost(part, n1)
+
+
+@numba.njit(cache=True)
+def _fit_partition(p, iterations, target, interp, tangent, signed, table, ends):
+    """Continuous endpoints of partition p into ends float64 (4,3) (w, x: subset 0; y, z:
+    subset 1): masked principal axis, `iterations` weighted LS refits at full precision,
+    each subset oriented so that its anchor texel is nearer its first endpoint."""
+    subset = _PARTITIONS[p]
+    pal = np.empty((8, 3))
+    q0, q1, index = np.empty(3, np.int64), np.empty(3, np.int64), np.empty(16, np.int64)
+    full, no_limit = _ALL8, _NO_LIMIT
+    for s in range(2):
+        e0, e1 = ends[2 * s], ends[2 * s + 1]
+        _principal_extremes(interp, subset, s, 4, e0, e1)
+        for _ in range(iterations):
+            _quantize_pair(e0, e1, signed, FULL_BITS, no_limit, q0, q1)
+            _palette(q0, q1, signed, FULL_BITS, _W3, table, pal)
+            _pick(pal, pal, subset, full, target, index)
+            _refit(q0, q1, FULL_BITS, _W3, index, subset, s, target, interp, tangent, signed,
+                   table, e0, e1)
+        anchor = _ANCHOR2[p] if s else 0
+        d0 = d1 = 0.0
+        for c in range(3):
+            d0 += (interp[anchor, c] - e0[c]) ** 2
+            d1 += (interp[anchor, c] - e1[c]) ** 2
+        if d0 > d1:
+            tmp = e0.copy()
+            e0[:] = e1
+            e1[:] = tmp
+
+
+@numba.njit(cache=True)
+def _quantize_two_region(mode, ends, signed, q):
+    """Continuous ends (4,3) → mode's endpoints int64 (4,3): w quantized, the others clamped
+    into w ± the delta range (and the endpoint range) when the mode is delta-coded.
+    Returns whether any endpoint was clamped."""
+    bits = _BITS[mode]
+    top = _qmax(signed, bits)
+    clamped = False
+    for c in range(3):
+        w = _quantize(ends[0, c], signed, bits)
+        q[0, c] = w
+        for e in range(1, 4):
+            v = _quantize(ends[e, c], signed, bits)
+            if _TRANSFORMED[mode]:
+                hi = _DELTA_HI[mode, c]
+                kept = min(max(w + min(max(v - w, -hi - 1), hi), -top if signed else 0), top)
+                clamped |= kept != v
+                v = kept
+            q[e, c] = v
+    return clamped
+
+
+@numba.njit(cache=True)
+def _score_two_region(mode, q, p, target, signed, table, index):
+    """Exact error of mode's endpoints q (4,3) in partition p, the anchors' indices < 4."""
+    bits = _BITS[mode]
+    pal0, pal1 = np.empty((8, 3)), np.empty((8, 3))
+    _palette(q[0], q[1], signed, bits, _W3, table, pal0)
+    _palette(q[2], q[3], signed, bits, _W3, table, pal1)
+    return _pick(pal0, pal1, _PARTITIONS[p], _ANCHOR_LIMIT[p], target, index)
+
+
+# ---------------------------------------------------------------- packing
+
+@numba.njit(cache=True)
+def _put(words, position, value, width):
+    """Write the low `width` bits of value at bit `position` of the 128-bit block held as
+    two uint64 words (little-endian); returns the next position."""
+    for k in range(width):
+        if (value >> k) & 1:
+            p = position + k
+            words[p >> 6] |= np.uint64(1) << np.uint64(p & 63)
+    return position + width
+
+
+@numba.njit(cache=True)
+def _pack_block(mode, ends, partition, index, out):
+    """One block in `mode` into out uint8 (16,): endpoints int64 (4,3) absolute in the mode's
+    units (delta-coded here), partition, indices int64 (16,) (the anchors' fit their
+    shortened width), as bc6h_modes.pack and layout.pack do."""
+    words = np.zeros(2, np.uint64)
+    position = _put(words, 0, _MODE_VALUE[mode], _MODE_WIDTH[mode])
+    for h in range(_HEADER_LEN[mode]):
+        field = _HEADER_FIELD[mode, h]
+        if field == 12:
+            value = partition
+        else:
+            value = ends[field // 3, field % 3]
+            if _TRANSFORMED[mode] and field >= 3:
+                value -= ends[0, field % 3]
+        position = _put(words, position, (value >> _HEADER_BIT[mode, h]) & 1, 1)
+    width = 3 if mode <= 10 else 4
+    anchor = _ANCHOR2[partition] if mode <= 10 else 0
+    for t in range(16):
+        position = _put(words, position, index[t], width - (t == 0 or t == anchor))
+    for i in range(16):
+        out[i] = (words[i >> 3] >> np.uint64(8 * (i & 7))) & np.uint64(0xFF)
+
+
+# ---------------------------------------------------------------- one block, all blocks
+
+@numba.njit(cache=True)
+def _encode_block(target, interp, tangent, signed, table, fractions, iterations, polish,
+                  keep11, delta_modes, delta_rounds, partitions, two_modes, mode_budget, skip_below,
+                  fit_iterations, ends_out, index_out):
+    """The best candidate of one block (target, interp, tangent float64 (16,3)): writes its
+    endpoints int64 (4,3) and indices (16,); returns (error, mode, partition)."""
+    q0, q1, index = np.empty(3, np.int64), np.empty(3, np.int64), np.empty(16, np.int64)
+    e0, e1 = np.empty(3), np.empty(3)
+    best = _axis_start(target, interp, tangent, signed, table, fractions, q0, q1, index, e0, e1)
+    best = _fit_one_region(11, e0, e1, best, iterations, polish, target, interp, tangent,
+                           signed, table, q0, q1, index)
+    ends_out[:] = 0
+    ends_out[0], ends_out[1], index_out[:] = q0, q1, index
+    mode, partition = 11, 0
+    if not keep11:      # the other modes' starting point only
+        best = np.inf
+    for c in range(3):
+        e0[c] = _unquantize(q0[c], signed, 10)
+        e1[c] = _unquantize(q1[c], signed, 10)
+    d0, d1, di = np.empty(3, np.int64), np.empty(3, np.int64), np.empty(16, np.int64)
+    for m in delta_modes:
+        err = _fit_one_region(m, e0, e1, np.inf, delta_rounds, polish, target, interp, tangent, signed,
+                              table, d0, d1, di)
+        if err < best:
+            best, mode = err, m
+            ends_out[0], ends_out[1], index_out[:] = d0, d1, di
+    if mode >= 11 and index_out[0] >= 8:       # texel 0's index top bit is implicit
+        tmp = ends_out[0].copy()
+        ends_out[0] = ends_out[1]
+        ends_out[1] = tmp
+        index_out[:] = 15 - index_out
+    if partitions == 0 or len(two_modes) == 0 or best <= skip_below:
+        return best, mode, partition
+    estimates = np.empty(32)
+    _partition_estimates(interp, np.empty((16, 9)), np.empty((3, 9)), estimates)
+    order = np.argsort(estimates)
+    cont = np.empty((4, 3))
+    q = np.empty((4, 3), np.int64)
+    for k in range(partitions):
+        p = order[k]
+        _fit_partition(p, fit_iterations, target, interp, tangent, signed, table, cont)
+        stored = 0
+        for m in two_modes:
+            if mode_budget and stored == mode_budget:
+                break
+            stored += not _quantize_two_region(m, cont, signed, q)
+            err = _score_two_region(m, q, p, target, signed, table, di)
+            if err < best:
+                best, mode, partition = err, m, p
+                ends_out[:], index_out[:] = q, di
+    return best, mode, partition
+
+
+@numba.njit(cache=True, parallel=True)
+def _encode_blocks(x, half, signed, log, table, fractions, iterations, polish, keep11,
+                   delta_modes, delta_rounds, partitions, two_modes, mode_budget, skip_below,
+                   fit_iterations):
+    """`_encode_block` of every sanitized block x float32 (B,16,3) (half: its half bit
+    patterns uint16): the blocks uint8 (B,16), their scored errors float64 (B,) and modes
+    int64 (B,)."""
+    n = x.shape[0]
+    out = np.empty((n, 16), np.uint8)
+    err = np.empty(n)
+    mode = np.empty(n, np.int64)
+    for b in numba.prange(n):
+        target, interp, tangent = np.empty((16, 3)), np.empty((16, 3)), np.empty((16, 3))
+        _block_targets(x[b], half[b], signed, log, target, interp, tangent)
+        ends, index = np.empty((4, 3), np.int64), np.empty(16, np.int64)
+        err[b], mode[b], partition = _encode_block(
+            target, interp, tangent, signed, table, fractions, iterations, polish, keep11,
+            delta_modes, delta_rounds, partitions, two_modes, mode_budget, skip_below,
+            fit_iterations,
+            ends, index)
+        _pack_block(mode[b], ends, partition, index, out[b])
+    return out, err, mode
+
+
+def _by_precision(modes) -> np.ndarray:
+    """The two-region modes among `modes`, highest endpoint precision first, int64 (M,)."""
+    two = [m for m in modes if m <= 10]
+    return np.array(sorted(two, key=lambda m: (-layout.MODES[m].endpoint_bits, m)), np.int64)
+
+
+def encode_scored(x: np.ndarray, *, modes=tuple(range(1, 15)), partitions: int = 2,
+                  mode_budget: int = 0, skip_below: float = 0.0, signed: bool = False,
+                  metric: str = "log", axis_starts: int = 10, iterations: int = 2,
+                  polish: bool = True, rounds: int = 1, fit_iterations: int = 2):
+    """Sanitized blocks float32 (B,16,3) → (blocks uint8 (B,16), each block's error as
+    scored float64 (B,), its mode int64 (B,)); options as `encode`, not checked."""
+    x = np.ascontiguousarray(x, np.float32)
+    return _encode_blocks(
+        x, x.astype(np.float16).view(np.uint16), signed, metric == "log", metric_table(metric),
+        np.array(bc6h.AXIS_FRACTIONS[:axis_starts], np.float64), iterations, polish,
+        11 in modes, np.array([m for m in modes if m in (12, 13, 14)], np.int64), rounds, partitions,
+        _by_precision(modes), mode_budget, skip_below, fit_iterations)
+
+
+def encode(blocks, *, signed: bool = False, metric: str = "log", **options) -> np.ndarray:
+    """Encode 4×4 blocks float (B,16,3) as BC6H, each block in the best of `modes` (1-14;
+    mode 11 is always fitted first, the others start from it, and it counts only if in
+    `modes`). Options (`encode_scored`):
+
+    - mode 11 starts from the best of the first `axis_starts` of bc6h.AXIS_FRACTIONS, then
+      `iterations` of LS refit (each followed by a ±1 polish if `polish`);
+    - modes 12-14 take `rounds` of the same from its endpoints;
+    - modes 1-10 are tried in each block's `partitions` best-estimated partitions, each
+      fitted with `fit_iterations` LS rounds, in order of endpoint precision: with
+      `mode_budget` > 0 a partition stops after that many modes that stored its endpoints
+      unclamped (a lower precision rarely does better); blocks whose one-region squared
+      error (summed over texels and channels, in the metric) is ≤ `skip_below` skip them.
+
+    Values BC6H cannot hold are replaced and warned about (bc6h.sanitize). Returns uint8
+    (B,16); the same input and options give the same bytes (each block is encoded alone).
+    """
+    blocks = np.asarray(blocks)
+    if blocks.ndim != 3 or blocks.shape[1:] != (16, 3):
+        raise JaxlmError(f"BC6H encode: blocks must have shape (B, 16, 3), got {blocks.shape}")
+    check_options(metric=metric, **options)
+    x, counts = bc6h.sanitize(blocks, signed=signed)
+    bc6h.warn_counts(counts)
+    return encode_scored(x, signed=signed, metric=metric, **options)[0]
+
+
+def check_options(*, metric="log", modes=(11,), partitions=0, axis_starts=1, **_) -> None:
+    """JaxlmError naming the first impossible option of `encode`."""
+    if not set(modes) <= set(layout.MODES):
+        raise JaxlmError(f"BC6H encode: modes must be a subset of 1..14, got {modes}")
+    if not 0 <= partitions <= 32:
+        raise JaxlmError(f"BC6H encode: partitions must be 0..32, got {partitions}")
+    if not 1 <= axis_starts <= len(bc6h.AXIS_FRACTIONS):
+        raise JaxlmError(f"BC6H encode: axis_starts must be 1..{len(bc6h.AXIS_FRACTIONS)}, "
+                         f"got {axis_starts}")
+    if metric not in bc6h.METRICS:
+        raise JaxlmError(f"BC6H encode: metric must be one of {bc6h.METRICS}, got {metric!r}")

@@ -42,7 +42,7 @@ from jaxlm.contracts.baked import Baked
 from jaxlm.studies.bc_blocks import lighting_rmsle
 from jaxlm.studies.data import monastery_bake
 
-LAYOUTS = ("identity", "sorted", "optimized", "blocks")
+LAYOUTS = ("identity", "sorted", "optimized", "blocks", "auto")   # auto: the default choice (report.json "choice")
 
 
 def run_child(baked: Path, out: Path, layout: str, seed: int) -> tuple[float, float, dict]:
@@ -83,7 +83,7 @@ def print_layouts(name: str, rows: list[dict]) -> None:
     print(f"\n## {name}: N = {rep0['N']:,} texels, baked atlas {rep0['baked_atlas_size']}, "
           f"raw float32 {rep0['bytes']['raw_float32'] / 2**20:.1f} MiB")
     head = ("| layout | M | atlas | bytes hq+lq | vs identity | bytes one config | vs identity | BC payload "
-            "| indirection | mean RMSLE (8 lighting) | vs identity | max rel err | merge s | blocks s | encode s "
+            "| indirection | mean RMSLE (8 lighting) | vs identity | worst map / mean | max rel err | merge s | blocks s | encode s "
             "| errors s | write s | wall s | peak GB |")
     print(head)
     print("|" + "---|" * (head.count("|") - 1))
@@ -94,9 +94,19 @@ def print_layouts(name: str, rows: list[dict]) -> None:
               f"| {b['total_both']:,} | {b['total_vs_identity_both']:.1%} | {b['total_one']:,} "
               f"| {b['total_vs_identity_one']:.1%} | {b['bc']:,} | {b['indirection']:,} "
               f"| {rep['mean_rmsle_lighting']:.5f} | {rep['mean_rmsle_lighting'] / ident['mean_rmsle_lighting']:.2f}x "
+              f"| {rep['worst_map_lighting']} {rep['worst_vs_mean_lighting']:.2f}x "
               f"| {rep['max_rel_err_lighting']:.3g} | {t['merge']:.1f} | {t['blocks']:.1f} | {t['encode']:.1f} "
               f"| {t['decode_errors']:.1f} | {t['write']:.1f} | {r['wall']:.1f} | {r['peak_gb']:.2f} |")
+    auto = next((r for r in rows if r["layout"] == "auto"), None)
+    if auto is not None:
+        c = auto["report"]["choice"]
+        print(f"auto chose {c['chosen']} ({c['rule']}, {c['resident']} config(s) resident); candidates: "
+              + ", ".join(f"{k['name']} {k['total_' + c['resident']]:,}" for k in c["candidates"]))
     opt = next((r for r in rows if r["layout"] == "optimized"), None)
+    if auto is not None and auto["report"]["N"] >= 10_000_000:
+        print(f"goal 12 M texels <= 300 s and <= 8 GB (default, auto): "
+              f"{'met' if auto['wall'] <= 300 and auto['peak_gb'] <= 8 else 'NOT met'} "
+              f"({auto['wall']:.0f} s, {auto['peak_gb']:.2f} GB)")
     if opt is None:
         return
     o = opt["report"]

@@ -5,7 +5,9 @@ the layout itself, even where `jaxlm optimize` would ship another):
 - identity at full resolution;
 - identity baked at lower resolutions (SIDES of the side): the plain way to save memory;
 - optimized at eps 0.5 %, 1 %, 2 %, 4 %;
-- blocks (whole 4x4 blocks shared, one indirection entry per block) at the same eps.
+- blocks (whole 4x4 blocks shared, one indirection entry per block) at the same eps;
+- `jaxlm optimize`'s default choice (layout auto) with one config and with both resident, and
+  its choice within each reduced identity bake's one-config bytes (--budget).
 Bytes: report.json's totals, payload plus indirection, with hq and lq resident (ten maps) and
 with one config resident (five maps). Errors:
 - render: the hq lighting as the runtime shader samples it (bilinear, jaxlm.rendering.sampling)
@@ -13,12 +15,18 @@ with one config resident (five maps). Errors:
   resolution sampled the same way, over the pixels both views hit: mean |Δ log2 luminance|
   and the share of pixels more than 2 % off;
 - texel RMSLE: report.json's mean over the eight lighting maps, against the point's own bake
-  (for a reduced-resolution bake its own texels).
+  (for a reduced-resolution bake its own texels), and the worst map's over the mean;
+- shaded (proxy): report.json "shaded_dlog2", the texel-space estimate `jaxlm optimize
+  --max-error` uses; render vs bake: the render error against the float bake itself (what
+  compression alone adds, which the proxy estimates); the floor line: the float bake against
+  the reference (what no layout of this bake can go below).
 Verdicts, per residency case: at each byte budget (the bytes of each identity point) the best
 jaxlm layout that fits against the identity bake of that budget, and each jaxlm point against
 the identity curve interpolated (in log bytes) at its own bytes; ratios of render error, < 1
 wins. The goal (issue 12): best layout <= 0.7x the reduced-resolution baseline's render error
-at the same bytes on the GI monastery, one config resident.
+at the same bytes on the GI monastery, one config resident. Issue 13's goals: the default
+choice <= 0.85x the render error of what optimize shipped before (before_line), the worst map's
+RMSLE <= 1.5x the mean (balance_line); and how well the proxy predicts (proxy_line).
 
 Data sets (--sets, default all):
 - cornell: the built-in Cornell box (rect lamp, one bounce, 64 spp, denoised) at --cornell²
@@ -58,13 +66,17 @@ from jaxlm.rendering import Camera
 from jaxlm.rendering.camera import auto_camera
 from jaxlm.studies.fronts import (RESIDENCY, baseline_at, budget_verdicts, plot_rate_distortion,
                                   rate_distortion_point)
-from jaxlm.studies.view_error import runtime_lighting
+from jaxlm.studies.view_error import render_error, runtime_lighting
 
 SIDES = (0.5, 0.6, 0.7, 0.8, 0.9)
 EPS = (0.005, 0.01, 0.02, 0.04)
 SIZE = (256, 256)
 REFERENCE_SAMPLES = 1024
 GOAL = 0.7   # best layout / reduced-resolution identity, render error, same bytes
+GOAL_BEFORE = 0.85   # issue 13: the default choice / the layout shipped before it, render error
+GOAL_BALANCE = 1.5   # issue 13: worst lighting map's RMSLE / the mean map's
+AUTO_POINT = "auto default"
+BEFORE_POINT = "optimized eps 1%"   # what `jaxlm optimize` shipped by default before issue 13 (see before_line)
 CORNELL_CAMERAS = (Camera(eye=(0.0, 0.0, 3.9), target=(0.0, 0.0, 0.0), fov_deg=39.3077),
                    Camera(eye=(0.7, 0.5, 2.2), target=(-0.2, -0.3, -0.6), fov_deg=50.0),
                    Camera(eye=(-0.6, -0.5, 1.6), target=(0.3, 0.4, -1.0), fov_deg=55.0))
@@ -161,19 +173,28 @@ def cached_bake(data: DataSet, resolution: int, samples: int, cache: Path, fresh
 def point(name: str, baked: Baked, reference: list, cameras, **options) -> dict:
     """One row (jaxlm.studies.fronts.rate_distortion_point), said as it lands."""
     row = rate_distortion_point(name, baked, reference, cameras, SIZE, **options)
-    print(f"  {name}: {row['total_one']:,} bytes one config, render {row['render_dlog2']:.5f} "
+    print(f"  {name}: {row['layout']} eps {100 * row['eps']:g}%, {row['total_one']:,} bytes one config, "
+          f"render {row['render_dlog2']:.5f}, worst map {row['worst_map']} {row['worst_vs_mean']:.2f}x the mean "
           f"({row['seconds']:.0f} s)", flush=True)
     return row
 
 
-def run(data: DataSet, cache: Path, fresh: bool, sides=SIDES) -> list:
-    """All points of one data set (identity also baked at `sides` of the side)."""
+def run(data: DataSet, cache: Path, fresh: bool, sides=SIDES, eps_grid=EPS, budgets: bool = True
+        ) -> tuple[list, float]:
+    """All points of one data set (identity also baked at `sides` of the side; the fixed layouts
+    at eps_grid; `jaxlm optimize`'s default choice for each residency and, with `budgets`, the
+    choice within each reduced identity bake's and BEFORE_POINT's one-config bytes), and the
+    float bake's own render error (the floor)."""
     full = cached_bake(data, data.resolution, data.samples, cache, fresh)
     reference_bake = (full if data.reference_samples is None
                       else cached_bake(data, data.resolution, data.reference_samples, cache, fresh))
     cameras = data.cameras(full)
     reference = [runtime_lighting(reference_bake, c, SIZE) for c in cameras]
-    rows = [point("identity full", full, reference, cameras, layout="identity")]
+    bake_views = [runtime_lighting(full, c, SIZE) for c in cameras]
+    print(f"  floor: the float bake itself (no compression), render {render_error(reference, bake_views)[0]:.5f}",
+          flush=True)
+    at_full = dict(reference=reference, cameras=cameras, bake_views=bake_views)
+    rows = [point("identity full", full, layout="identity", **at_full)]
     for side in sides:
         try:
             reduced = cached_bake(data, max(8, round(data.resolution * side)), data.samples, cache, fresh)
@@ -182,9 +203,18 @@ def run(data: DataSet, cache: Path, fresh: bool, sides=SIDES) -> list:
             continue
         rows.append(point(f"identity x{side}", reduced, reference, cameras, layout="identity"))
     for layout in ("optimized", "blocks"):
-        for eps in EPS:
-            rows.append(point(f"{layout} eps {100 * eps:g}%", full, reference, cameras, layout=layout, eps=eps))
-    return rows
+        for eps in eps_grid:
+            rows.append(point(f"{layout} eps {100 * eps:g}%", full, layout=layout, eps=eps, **at_full))
+    for resident in ("one", "both"):
+        rows.append(point(f"{AUTO_POINT} ({resident})", full, layout="auto", resident=resident, **at_full))
+    bases = [r for r in rows if (is_identity(r) and r["point"] != "identity full") or r["point"] == BEFORE_POINT]
+    for base in bases if budgets else []:
+        try:
+            rows.append(point(f"auto budget {base['point']} ({base['total_one']:,})", full, layout="auto",
+                              budget=base["total_one"], **at_full))
+        except JaxlmError as e:
+            print(f"  auto budget {base['point']}: {e}")
+    return rows, render_error(reference, bake_views)[0]
 
 
 # ----------------------------------------------------------------------------- verdicts
@@ -242,13 +272,72 @@ def goal_line(rows: list) -> str:
 
 def table(rows: list) -> str:
     """The rows as a markdown table."""
-    lines = ["| point | texels | bytes hq+lq | bytes one config | indirection | texel RMSLE | "
-             "render mean abs dlog2 lum | render > 2 % off | s |", "|" + "---|" * 9]
+    lines = ["| point | layout | texels | bytes hq+lq | bytes one config | indirection | texel RMSLE | "
+             "worst map / mean | shaded (proxy) | render vs bake | render mean abs dlog2 lum | "
+             "render > 2 % off | s |", "|" + "---|" * 13]
     for r in rows:
-        lines.append(f"| {r['point']} | {r['texels']:,} | {r['total_both']:,} | {r['total_one']:,} | "
-                     f"{r['indirection']:,} | {r['texel_rmsle']:.5f} | {r['render_dlog2']:.5f} | "
-                     f"{100 * r['render_off2']:.2f} % | {r['seconds']:.1f} |")
+        vs_bake = f"{r['render_vs_bake']:.5f}" if "render_vs_bake" in r else "-"
+        lines.append(f"| {r['point']} | {r['layout']} {100 * r['eps']:g}% | {r['texels']:,} | {r['total_both']:,} | "
+                     f"{r['total_one']:,} | {r['indirection']:,} | {r['texel_rmsle']:.5f} | "
+                     f"{r['worst_map']} {r['worst_vs_mean']:.2f}x | {r['shaded_dlog2']:.5f} | {vs_bake} | "
+                     f"{r['render_dlog2']:.5f} | {100 * r['render_off2']:.2f} % | {r['seconds']:.1f} |")
     return "\n".join(lines)
+
+
+def before_line(rows: list, floor: float | None) -> str:
+    """Issue 13's goal against the layout shipped before it, one config resident: before this
+    issue `jaxlm optimize` shipped BEFORE_POINT unless it lost to identity on both one-config
+    bytes and texel RMSLE (then blocks eps 1%, or identity). Compared: the default choice now
+    (AUTO_POINT, one), and the choice within the before layout's own bytes (same bytes); floor:
+    the float bake's own render error, below which no layout of this bake goes."""
+    by = {r["point"]: r for r in rows}
+    full, before = by["identity full"], by.get(BEFORE_POINT)
+    if before is None:
+        return "goal vs before: not measured (no eps 1% row)"
+    if before["total_one"] >= full["total_one"] and before["texel_rmsle"] >= full["texel_rmsle"]:
+        before = by.get("blocks eps 1%", full)
+        if before["total_one"] >= full["total_one"] and before["texel_rmsle"] >= full["texel_rmsle"]:
+            before = full
+    head = (f"goal vs before (<= {GOAL_BEFORE}x the render error of what optimize shipped before, one config): "
+            f"before {before['point']} {before['total_one']:,} bytes, render {before['render_dlog2']:.5f}")
+    parts = []
+    for name in (f"{AUTO_POINT} (one)", f"auto budget {BEFORE_POINT} ({by[BEFORE_POINT]['total_one']:,})"):
+        now = by.get(name)
+        if now is not None:
+            ratio = now["render_dlog2"] / before["render_dlog2"]
+            parts.append(f"{name} ({now['layout']} eps {100 * now['eps']:g}%) {now['total_one']:,} bytes, render "
+                         f"{now['render_dlog2']:.5f}: {ratio:.2f}x at {now['total_one'] / before['total_one']:.2f}x "
+                         f"the bytes, {'MET' if ratio <= GOAL_BEFORE else 'NOT MET'}")
+    if floor is not None:
+        parts.append(f"the float bake itself: {floor:.5f} ({floor / before['render_dlog2']:.2f}x before: the least "
+                     f"any layout of this bake can reach)")
+    return head + "; " + "; ".join(parts)
+
+
+def balance_line(rows: list) -> str:
+    """Issue 13's balance goal: the worst lighting map's RMSLE over the mean map's, for the
+    default choice and for every row (identity's own, for comparison)."""
+    by = {r["point"]: r for r in rows}
+    worst = max(rows, key=lambda r: r["worst_vs_mean"])
+    default = by.get(f"{AUTO_POINT} (one)", by["identity full"])
+    return (f"balance (worst map <= {GOAL_BALANCE}x the mean): default {default['worst_map']} "
+            f"{default['worst_vs_mean']:.2f}x ({'MET' if default['worst_vs_mean'] <= GOAL_BALANCE else 'NOT MET'}); "
+            f"identity full {by['identity full']['worst_map']} {by['identity full']['worst_vs_mean']:.2f}x; "
+            f"worst row {worst['point']} {worst['worst_map']} {worst['worst_vs_mean']:.2f}x")
+
+
+def proxy_line(rows: list) -> str:
+    """How well the shaded error (texel space, no render) predicts the render error compression
+    adds (render vs the bake), over the full-resolution rows: Pearson and rank correlation and
+    the ratio's spread."""
+    pairs = np.array([(r["shaded_dlog2"], r["render_vs_bake"]) for r in rows if "render_vs_bake" in r])
+    if len(pairs) < 3:
+        return "proxy: too few rows"
+    ranks = pairs.argsort(axis=0).argsort(axis=0)
+    ratio = pairs[:, 1] / np.maximum(pairs[:, 0], 1e-12)
+    return (f"proxy (shaded error vs render error against the bake, {len(pairs)} rows): Pearson "
+            f"{np.corrcoef(pairs.T)[0, 1]:.3f}, rank {np.corrcoef(ranks.T)[0, 1]:.3f}; render/shaded "
+            f"{ratio.min():.2f}-{ratio.max():.2f}")
 
 
 def plot(name: str, rows: list, path: Path) -> None:
@@ -278,6 +367,10 @@ def main() -> None:
     parser.add_argument("--fresh", action="store_true", help="rebake instead of reading cached bakes")
     parser.add_argument("--sides", type=float, nargs="+", default=list(SIDES),
                         help="the reduced resolutions of the identity baseline, as fractions of the side")
+    parser.add_argument("--eps", type=float, nargs="+", default=list(EPS),
+                        help="the eps of the fixed optimized and blocks points")
+    parser.add_argument("--no-budgets", dest="budgets", action="store_false",
+                        help="leave out the default choice within each reduced identity bake's bytes")
     parser.add_argument("--report", action="store_true",
                         help="measure nothing: print the table and verdicts of the rows in --out and replot")
     args = parser.parse_args()
@@ -289,13 +382,15 @@ def main() -> None:
     for name in args.sets:
         print(f"\n## {name}", flush=True)
         if args.report:
-            rows = json.loads((out / f"{name}.json").read_text())
+            rows, floor = json.loads((out / f"{name}.json").read_text()), None
         else:
-            rows = run(sets[name], cache, args.fresh, args.sides)
+            rows, floor = run(sets[name], cache, args.fresh, args.sides, args.eps, args.budgets)
         print(table(rows))
         print()
         print("\n".join(verdict_lines(name, rows)))
         print(goal_line(rows))
+        for line in (before_line(rows, floor), balance_line(rows), proxy_line(rows)):
+            print(line)
         if not args.report:
             (out / f"{name}.json").write_text(json.dumps(rows, indent=1))
         plot(name, rows, out / f"{name}.png")

@@ -125,22 +125,30 @@ RESIDENCY = (("total_both", "hq and lq resident"), ("total_one", "one config res
 
 
 def rate_distortion_point(name: str, baked: Baked, reference: list, cameras, size: tuple[int, int],
-                          **options) -> dict:
+                          bake_views: list | None = None, **options) -> dict:
     """One rate–distortion row: `jaxlm.optimize(baked, **options)` with the fallback off (the
     layout itself), its resident bytes (report.json's totals, payload + indirection), its texel
-    RMSLE (mean over the eight lighting maps, against `baked`) and its render error against
-    `reference` (view_error.runtime_lighting per camera) from the same cameras."""
+    RMSLE (mean over the eight lighting maps, against `baked`; and the worst map's over the
+    mean), its shaded error (report.json "shaded_dlog2", the texel-space proxy), its render error
+    against `reference` (view_error.runtime_lighting per camera) from the same cameras and,
+    given `bake_views` (`baked` itself seen the same way), against the bake: what compression
+    alone adds, the quantity the proxy estimates."""
     from jaxlm.pipeline import optimize
     from jaxlm.studies.view_error import render_error, runtime_lighting
 
     start = time.perf_counter()
     out = optimize(baked, progress=False, fallback=False, **options)
     b = out.report["bytes"]
-    mean_log, share = render_error(reference, [runtime_lighting(baked, c, size, out) for c in cameras])
-    return {"point": name, "layout": out.report["layout"], "texels": len(baked), "total_both": b["total_both"],
-            "total_one": b["total_one"], "indirection": b["indirection"],
-            "texel_rmsle": out.report["mean_rmsle_lighting"], "render_dlog2": mean_log, "render_off2": share,
-            "seconds": time.perf_counter() - start}
+    views = [runtime_lighting(baked, c, size, out) for c in cameras]
+    mean_log, share = render_error(reference, views)
+    row = {"point": name, "layout": out.report["layout"], "eps": out.report["eps"], "texels": len(baked),
+           "total_both": b["total_both"], "total_one": b["total_one"], "indirection": b["indirection"],
+           "texel_rmsle": out.report["mean_rmsle_lighting"], "worst_map": out.report["worst_map_lighting"],
+           "worst_vs_mean": out.report["worst_vs_mean_lighting"], "shaded_dlog2": out.report["shaded_dlog2"]["max"],
+           "render_dlog2": mean_log, "render_off2": share, "seconds": time.perf_counter() - start}
+    if bake_views is not None:
+        row["render_vs_bake"] = render_error(bake_views, views)[0]
+    return row
 
 
 def baseline_at(rows: list, key: str, nbytes: float) -> float | None:

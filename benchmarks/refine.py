@@ -75,14 +75,17 @@ def row(name: str, seconds: float, baked, packing, encoded: dict, loss: float, r
     return r
 
 
-def renderer(baked: Baked, reference_bake: Baked, layout: str, eps: float):
-    """encoded lighting maps -> (render mean |Δ log2 lum|, share > 2 % off) from the rate–distortion
-    benchmark's GI cameras, through the output `jaxlm optimize` makes of this layout."""
-    from benchmarks.rate_distortion import SIZE, turned_cameras
+def renderer(baked: Baked, reference_bake: Baked, layout: str, eps: float, cameras: str = "auto"):
+    """encoded lighting maps -> (render mean |Δ log2 lum|, share > 2 % off) from one of the
+    rate–distortion benchmark's camera sets (auto: the GI crop's, turned about the mesh's auto
+    camera; cornell; courtyard: the direct-only monastery's), through the output `jaxlm
+    optimize` makes of this layout."""
+    from benchmarks.rate_distortion import CORNELL_CAMERAS, COURTYARD, SIZE, turned_cameras
     from jaxlm.rendering.camera import auto_camera
     from jaxlm.studies.view_error import render_error, runtime_lighting
 
-    cameras = turned_cameras(auto_camera(baked.mesh_vertices, fov_deg=40.0))
+    cameras = {"auto": lambda: turned_cameras(auto_camera(baked.mesh_vertices, fov_deg=40.0)),
+               "cornell": lambda: CORNELL_CAMERAS, "courtyard": lambda: turned_cameras(COURTYARD)}[cameras]()
     reference = [runtime_lighting(reference_bake, c, SIZE) for c in cameras]
     out = pipeline.optimize(baked, layout=layout, eps=eps, fallback=False, progress=False)
 
@@ -96,7 +99,9 @@ def renderer(baked: Baked, reference_bake: Baked, layout: str, eps: float):
 def run(baked: Baked, layout: str, eps: float, steps, render=None, padding_weight=None) -> list[dict]:
     """The rows (module doc); padding_weight: a padding read's weight (None: texel_refine's)."""
     merged, packing = packing_of(baked, layout, eps)
+    start = time.perf_counter()
     reads = pipeline.encoder_reads(baked, packing, layout)
+    reads_seconds = time.perf_counter() - start
     if padding_weight is not None:
         reads = replace(reads, weight=np.where(reads.weight == 1.0, 1.0, padding_weight))
     weights = texel_refine.read_weights(reads)
@@ -105,7 +110,8 @@ def run(baked: Baked, layout: str, eps: float, steps, render=None, padding_weigh
                for t in LIGHTING}
     loss = lambda enc: sum(texel_refine.weighted_loss(enc[t], targets[t], weights) for t in LIGHTING)  # noqa: E731
     print(f"{len(baked):,} texels, layout {layout} eps {eps:g}: {len(merged.merged):,} merged, atlas "
-          f"{packing.size[0]}x{packing.size[1]}, {len(reads.rows):,} reads; load {os.getloadavg()[0]:.2f}", flush=True)
+          f"{packing.size[0]}x{packing.size[1]}, {len(reads.rows):,} reads (found in {reads_seconds:.1f} s); load "
+          f"{os.getloadavg()[0]:.2f}", flush=True)
     rows = []
     if render is not None:
         floor = render(None)
@@ -136,6 +142,8 @@ def main(argv=None) -> None:
                    help="the high-sample bake the render error compares with (default: the GI crop's)")
     p.add_argument("--render", action=argparse.BooleanOptionalAction, default=True,
                    help="measure the render error too (needs --reference and a mesh)")
+    p.add_argument("--cameras", choices=("auto", "cornell", "courtyard"), default="auto",
+                   help="the rate-distortion benchmark's camera set of the render error")
     p.add_argument("--layout", default="optimized", choices=("optimized", "sorted", "identity", BLOCKS))
     p.add_argument("--eps", type=float, default=criterion.DEFAULT_EPS)
     p.add_argument("--steps", type=int, nargs="+", default=list(STEPS), help="refinement steps of the rows")
@@ -148,11 +156,13 @@ def main(argv=None) -> None:
     if not 0 < args.padding_weight <= 1:
         p.error("--padding-weight must be in (0, 1]")
     baked = Baked.load(args.baked)
-    render = renderer(baked, Baked.load(args.reference), args.layout, args.eps) if args.render else None
+    render = (renderer(baked, Baked.load(args.reference), args.layout, args.eps, args.cameras)
+              if args.render else None)
     rows = run(baked, args.layout, args.eps, args.steps, render, args.padding_weight)
     print(f"uptime load: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     if args.json:
         write_json(args.json, {"baked": os.path.basename(args.baked), "layout": args.layout, "eps": args.eps,
+                               "cameras": args.cameras if args.render else None,
                                "padding_weight": args.padding_weight,
                                "load": os.getloadavg()[0], "rows": rows})
 

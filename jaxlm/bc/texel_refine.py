@@ -4,16 +4,17 @@ The runtime (jaxlm/runtime/lightmap.glsl; its reference jaxlm.rendering.sampling
 packed lightmap through the indirection: each of the four bilinear taps is an original-atlas
 pixel (a texel, or a padding pixel beside a chart, which reads what its nearest texel does)
 that fetches one packed pixel. A *read* here is one original-atlas pixel a tap can read
-(jaxlm.blocks.shared.reachable_pixels). At a read's centre the filter returns that pixel alone,
-so the error of the decoded lightmap at every read against its baked value, in RMSLE space
-(m(x) = log2(1 + x)), separates per packed pixel p:
+(jaxlm.blocks.shared.reachable_pixels), weighted ω_r: 1 for a texel, PADDING_WEIGHT for a
+padding pixel (a tap reads it only from the chart's edge). At a read's centre the filter
+returns that pixel alone, so the error of the decoded lightmap at every read against its baked
+value, in RMSLE space (m(x) = log2(1 + x)), separates per packed pixel p:
 
-    Σ_reads Σ_c (m(d[p(r)]) − m(x_r))²  =  Σ_p w_p Σ_c (m(d_p) − ȳ_p)²  +  const,
+    Σ_reads ω_r Σ_c (m(d[p(r)]) − m(x_r))²  =  Σ_p w_p Σ_c (m(d_p) − ȳ_p)²  +  const,
 
-w_p the number of reads of p (`pixel_weights`: every texel counts once, a pixel standing for
-5,000 texels weighs 5,000) and ȳ_p their mean of m(x) (`pixel_targets`; the stored value
-2^ȳ − 1, the texels' mean in log space, not the merge's linear mean). The sum over the ten
-maps separates per map. So:
+w_p the summed weight of p's reads (`read_weights`; `pixel_weights` counts texels: every texel
+counts once, a pixel standing for 5,000 texels weighs 5,000) and ȳ_p their weighted mean of m(x)
+(`pixel_targets`; the stored value 2^ȳ − 1, the texels' mean in log space, not the merge's
+linear mean). The sum over the ten maps separates per map (direction maps stay BC7). So:
 
 1. `encode_read` encodes a map with the BC6H mode-11 encoder (jaxlm.bc.bc6h) on those
    targets and weights: the encoder's objective is then exactly that error;
@@ -22,7 +23,8 @@ maps separates per map. So:
    encoder's own refinement), then exact ±1 endpoint polish. Every candidate is scored with
    the exact decode and each block keeps its best, so no step makes the output worse.
 
-Jitted in fixed-size chunks (one compilation per run). Deterministic.
+Jitted in fixed-size chunks (one compilation per run). Deterministic. `jaxlm optimize` runs
+`encode_read` with refinement off (DEFAULT_STEPS: its gain is small for its time, measured).
 """
 
 from __future__ import annotations

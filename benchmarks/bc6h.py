@@ -12,7 +12,8 @@ compiles) and the cores it kept busy (process CPU time / wall time). Textures: l
 bake's lighting maps in their original atlas, empty texels filled from the nearest covered
 one and left out of the errors: the monastery bake of --monastery SIZE in the benchmark data,
 or --baked; synthetic lightmap-like images when neither is given) and HDR images with hard
-edges and highlights (jaxlm.bc.synthetic.hdr_scene_image).
+edges and highlights (jaxlm.bc.synthetic.hdr_scene_image), and a clear sky with small bright
+sources (sky_image), a different kind of HDR image the presets were not tuned on.
 
 The other sections (--sections speed refine two-region direction) study jaxlm's encoder
 itself: blocks come from the bake (texels scattered into the atlas by texel_xy; only fully
@@ -34,7 +35,7 @@ import numpy as np
 from jaxlm import bc
 from jaxlm.bc import bc6h, bc6h_modes, layout
 from jaxlm.bc.encoding import PRESETS, encode_blocks
-from jaxlm.bc.synthetic import direction_image, hdr_scene_image, lighting_image
+from jaxlm.bc.synthetic import direction_image, hdr_scene_image, lighting_image, sky_image
 from jaxlm.contracts.arrays import fill_index
 from jaxlm.contracts.baked import Baked
 from jaxlm.contracts.channels import CONFIGS, map_columns, texture_columns
@@ -73,8 +74,11 @@ def compare_textures(baked, side, seed):
         title = f"lightmaps: synthetic lightmap-like {side}x{side}, 2 images"
     hdr = [(f"scene {seed + k}", hdr_scene_image(side, side, seed=seed + k), None)
            for k in range(2)]
+    sky = [(f"sky {seed}", sky_image(side, side, seed=seed), None)]
     return {title: lightmaps,
-            f"HDR images: synthetic sky, sun, hard shadows, glints {side}x{side}, 2 images": hdr}
+            f"HDR images: synthetic sky, sun, hard shadows, glints {side}x{side}, 2 images": hdr,
+            f"HDR sky: smooth gradient, small sun, point lights {side}x{side}, 1 image "
+            "(not used to tune)": sky}
 
 
 def ispc_encode(image: np.ndarray, profile: str) -> bytes:

@@ -593,7 +593,8 @@ def encode_scored(x: np.ndarray, *, modes=tuple(range(1, 15)), partitions: int =
         _by_precision(modes), mode_budget, skip_below, fit_iterations)
 
 
-def encode(blocks, *, signed: bool = False, metric: str = "log", **options) -> np.ndarray:
+def encode(blocks, *, signed: bool = False, metric: str = "log", retry_above: float = np.inf,
+           retry: dict | None = None, **options) -> np.ndarray:
     """Encode 4×4 blocks float (B,16,3) as BC6H, each block in the best of `modes` (1-14;
     mode 11 is always fitted first, the others start from it, and it counts only if in
     `modes`). Options (`encode_scored`):
@@ -607,16 +608,26 @@ def encode(blocks, *, signed: bool = False, metric: str = "log", **options) -> n
       unclamped (a lower precision rarely does better); blocks whose one-region squared
       error (summed over texels and channels, in the metric) is ≤ `skip_below` skip them.
 
+    Blocks whose error is still above `retry_above` are encoded again with the options
+    `retry` (a wider search) and keep the better of the two: the error of an image sits in
+    few blocks (on the benchmark's HDR images the worst 5% hold three quarters of it).
     Values BC6H cannot hold are replaced and warned about (bc6h.sanitize). Returns uint8
     (B,16); the same input and options give the same bytes (each block is encoded alone).
     """
     blocks = np.asarray(blocks)
     if blocks.ndim != 3 or blocks.shape[1:] != (16, 3):
         raise JaxlmError(f"BC6H encode: blocks must have shape (B, 16, 3), got {blocks.shape}")
-    check_options(metric=metric, **options)
+    for each in (options, retry or {}):
+        check_options(metric=metric, **each)
     x, counts = bc6h.sanitize(blocks, signed=signed)
     bc6h.warn_counts(counts)
-    return encode_scored(x, signed=signed, metric=metric, **options)[0]
+    data, err, _ = encode_scored(x, signed=signed, metric=metric, **options)
+    hard = np.flatnonzero(err > retry_above) if retry is not None else []
+    if len(hard):
+        again, err_again, _ = encode_scored(x[hard], signed=signed, metric=metric, **retry)
+        better = err_again < err[hard]
+        data[hard[better]] = again[better]
+    return data
 
 
 def check_options(*, metric="log", modes=(11,), partitions=0, axis_starts=1, **_) -> None:

@@ -33,7 +33,9 @@ FAST_MODES = (1, 2, 3, 6, 7, 10, 11, 12, 13)
 # clamped one above it), and no two-region search for blocks whose one-region error is
 # already below 3e-3 (squared log error summed over the block's 48 values). default: 3
 # axis starts, LS refit and ±1 polish for every one-region mode, all modes in the 2 best
-# partitions, two LS rounds each, skipped below 1e-3. best: the JAX encoder
+# partitions, two LS rounds each, skipped below 1e-3; blocks still above 0.1 are encoded
+# again with every mode in 6 partitions, all 10 axis starts and more refits (about 1.5%
+# of the blocks, 2-7% more time, 1.5-2% lower RMSLE on 256² images). best: the JAX encoder
 # (bc6h_modes): 8 partitions, every mode, refits, optax refinement of mode 11.
 PRESETS = {
     "fast": ("compiled", dict(modes=FAST_MODES, partitions=1, mode_budget=1, skip_below=3e-3,
@@ -41,7 +43,9 @@ PRESETS = {
                               fit_iterations=1)),
     "default": ("compiled", dict(modes=ALL_MODES, partitions=2, mode_budget=1,
                                  skip_below=1e-3, axis_starts=3, iterations=1, polish=True,
-                                 rounds=1, fit_iterations=2)),
+                                 rounds=1, fit_iterations=2, retry_above=0.1,
+                                 retry=dict(modes=ALL_MODES, partitions=6, axis_starts=10,
+                                            iterations=2, rounds=2, fit_iterations=3))),
     "best": ("jax", dict(modes=ALL_MODES, partitions=8, rounds=2, refits=1, iterations=3,
                          polish_rounds=3, refine_steps=16)),
 }

@@ -72,3 +72,28 @@ def hdr_scene_image(h: int, w: int, *, seed: int = 0) -> np.ndarray:
         ground += (2e3 * np.exp(-np.hypot((u - gu) * w, (v - gv) * h) ** 2 / 2.0))[..., None]
     image = np.where((v < horizon)[..., None], sky, ground)
     return np.clip(image, 1e-3, 6e4).astype(np.float32)
+
+
+def sky_image(h: int, w: int, *, seed: int = 0) -> np.ndarray:
+    """A clear HDR sky, float32 (h, w, 3), values in about [0.2, 5e4]: a smooth gradient
+    from a pale horizon to a deep blue zenith, a small sun (~5e4, a few texels across, with
+    a steep halo), a few point-like lamps or stars (1e2-1e4, 1-2 texels) and a dim smooth
+    ground: smooth areas where mode 11-13's precision matters, and isolated tiny highlights
+    that only two-region modes can place."""
+    rng = np.random.default_rng(seed)
+    y, x = np.mgrid[0:h, 0:w].astype(np.float64)
+    v, u = y / h, x / w
+    horizon = 0.7 + 0.03 * np.sin(2 * np.pi * u * rng.uniform(0.5, 1.5))
+    height = np.clip((horizon - v) / horizon, 0, 1)             # 1 at the zenith, 0 at the horizon
+    zenith, pale = np.array([0.15, 0.3, 0.9]), np.array([1.2, 1.3, 1.4])
+    sky = (pale + (zenith - pale) * np.sqrt(height)[..., None]) * 3.0
+    su, sv = rng.uniform(0.2, 0.8), rng.uniform(0.2, 0.5)
+    r = np.hypot((u - su) * w, (v - sv) * h)                     # texels from the sun's centre
+    sky += (np.where(r < 2.5, 5e4, 0.0) + 2e3 * np.exp(-r / 1.5) + 20 * np.exp(-r / 12))[..., None]
+    for _ in range(12):   # point sources of 1-2 texels, tinted
+        pu, pv = rng.uniform(0, 1), rng.uniform(0, 0.68)
+        glow = np.exp(-np.hypot((u - pu) * w, (v - pv) * h) ** 2 / rng.uniform(0.3, 1.0))
+        sky += 10 ** rng.uniform(2, 4) * glow[..., None] * rng.uniform(0.6, 1.0, 3)
+    ground = np.array([0.08, 0.07, 0.05]) * (1 + 2 * (v - horizon))[..., None] * 4.0
+    image = np.where((v < horizon)[..., None], sky, ground)
+    return np.clip(image, 1e-3, 6e4).astype(np.float32)

@@ -22,7 +22,8 @@ def fresh(tmp_path_factory):
     baked = root / "baked.npz"
     save_npz(baked, small_baked(800, seed=2))
     out = root / "out"
-    assert main(["optimize", str(baked), "-o", str(out), "-q"]) == 0
+    # the per-texel layout: these tests take its indirection apart (the default, auto, may ship identity)
+    assert main(["optimize", str(baked), "-o", str(out), "--layout", "optimized", "-q"]) == 0
     return baked, out
 
 

@@ -54,6 +54,9 @@ _ANCHOR_LIMIT = np.full((32, 16), 8, np.int64)
 _ANCHOR_LIMIT[:, 0] = 4
 _ANCHOR_LIMIT[np.arange(32), layout.ANCHOR2] = 4
 _NO_LIMIT = np.full(3, -1, np.int64)
+# The spacing of half values of each exponent field (2^(e-25), subnormals as e = 1), and ln 2.
+_HALF_STEP = np.exp2(np.maximum(np.arange(32), 1) - 25.0)
+_LN2 = float(np.log(2.0))
 _NEIGHBOURS = np.array([(a, b) for a in (-1, 0, 1) for b in (-1, 0, 1)], np.int64)
 
 
@@ -76,10 +79,11 @@ def _block_targets(x, half, signed, log, target, interp, tangent):
             bits = np.int64(half[t, c]) & 0x7FFF
             sign = -1.0 if v < 0 else (1.0 if v > 0 else 0.0)
             interp[t, c] = sign * bits * (scale / 31.0)
-            dvalue = 2.0 ** (max(bits >> 10, 1) - 25.0) * (31.0 / scale)
+            dvalue = _HALF_STEP[bits >> 10] * (31.0 / scale)
             if log:
-                target[t, c] = sign * np.log2(1.0 + abs(v))
-                dvalue /= (1.0 + abs(v)) * np.log(2.0)
+                magnitude = 1.0 + abs(v)
+                target[t, c] = sign * np.log2(magnitude)
+                dvalue /= magnitude * _LN2
             else:
                 target[t, c] = v
             tangent[t, c] = dvalue * dvalue
@@ -147,11 +151,10 @@ def _pick(pal0, pal1, subset, limit, target, index):
     total = 0.0
     for t in range(16):
         pal = pal1 if subset[t] else pal0
+        t0, t1, t2 = target[t, 0], target[t, 1], target[t, 2]
         best, chosen = np.inf, 0
         for k in range(limit[t]):
-            d0 = target[t, 0] - pal[k, 0]
-            d1 = target[t, 1] - pal[k, 1]
-            d2 = target[t, 2] - pal[k, 2]
+            d0, d1, d2 = t0 - pal[k, 0], t1 - pal[k, 1], t2 - pal[k, 2]
             err = d0 * d0 + d1 * d1 + d2 * d2
             if err < best:
                 best, chosen = err, k

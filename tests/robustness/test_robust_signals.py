@@ -26,7 +26,7 @@ from robustness_helpers import (BAKE_FAST, EXR_FILES, MARK, TEMP_RE, Result, Sto
 
 EXIT = {signal.SIGINT: 130, signal.SIGTERM: 143, signal.SIGHUP: 129}
 # about how long each run takes on 2 idle cores (start-up included): the sweep's range
-RUN_S = {"bake": 4.0, "merge": 9.0, "optimize": 13.0}
+RUN_S = {"bake": 4.0, "merge": 9.0, "optimize": 17.0}   # optimize: layout auto, 1.3x the single layout
 
 
 def prepare(command: str, work: Path, cornell) -> list[str]:

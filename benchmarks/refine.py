@@ -10,7 +10,7 @@ lighting maps of the same packed atlas:
 - "refine K": texel_refine.refine from the "reads" blocks, K Adam steps then POLISH rounds of
   the exact polish (K = 0: the polish alone).
 The row `jaxlm optimize` runs (texel_refine's defaults) is marked *.
-Per row: seconds (the eight maps: encode, or encode + refine), the weighted loss Σ w·(m(d) − ȳ)²
+Per row: seconds (the eight maps: encode, or encode + refine; after a warm-up that compiles), the weighted loss Σ w·(m(d) − ȳ)²
 summed over the maps, each map's texel RMSLE as report.json measures it (every texel against
 the decoded map at its remap_xy), their mean and worst/mean, and with --reference the render
 error of the hq maps (benchmarks.rate_distortion's cameras and measure: mean |Δ log2
@@ -117,22 +117,27 @@ def run(baked: Baked, layout: str, eps: float, steps, render=None, padding_weigh
         floor = render(None)
         print(f"{'float bake':>12}  render {floor[0]:.5f} (uncompressed: the floor)", flush=True)
         rows.append({"row": "float bake", "render_dlog2": floor[0], "render_off2": floor[1]})
-    start = time.perf_counter()
-    before = {t: bc.encode_texture(images[t]) for t in LIGHTING}
-    rows.append(row("before", time.perf_counter() - start, baked, packing, before, loss(before), render))
-    start = time.perf_counter()
-    fitted = {t: bc.encode_texture(targets[t], weights=texel_refine.texel_blocks(weights)) for t in LIGHTING}
-    encode_seconds = time.perf_counter() - start
+    before, seconds = timed_maps(lambda t: bc.encode_texture(images[t]))
+    rows.append(row("before", seconds, baked, packing, before, loss(before), render))
+    fitted, encode_seconds = timed_maps(lambda t: bc.encode_texture(targets[t],
+                                                                    weights=texel_refine.texel_blocks(weights)))
     default = (texel_refine.DEFAULT_STEPS, texel_refine.DEFAULT_POLISH_ROUNDS)
     rows.append(row("reads" + "*" * (default == (0, 0)), encode_seconds, baked, packing, fitted, loss(fitted), render))
     for k in steps:
-        start = time.perf_counter()
-        refined = {t: texel_refine.refine(fitted[t], targets[t], weights, steps=k, polish_rounds=POLISH)
-                   for t in LIGHTING}
+        refined, seconds = timed_maps(lambda t: texel_refine.refine(fitted[t], targets[t], weights, steps=k,
+                                                                     polish_rounds=POLISH))
         mark = "*" if (k, POLISH) == default else ""
-        rows.append(row(f"refine {k}{mark}", encode_seconds + time.perf_counter() - start, baked, packing, refined,
-                        loss(refined), render))
+        rows.append(row(f"refine {k}{mark}", encode_seconds + seconds, baked, packing, refined, loss(refined), render))
     return rows
+
+
+def timed_maps(encode_map) -> tuple[dict, float]:
+    """{map: encode_map(map)} over the eight lighting maps and its seconds, after one untimed
+    warm-up call (the compilation: one per chunk shape, the same for every map)."""
+    encode_map(LIGHTING[0])
+    start = time.perf_counter()
+    out = {t: encode_map(t) for t in LIGHTING}
+    return out, time.perf_counter() - start
 
 
 def main(argv=None) -> None:

@@ -178,6 +178,9 @@ def test_bad_input_one_error_line_nothing_written(tmp_path, capsys, change, mess
 @pytest.mark.parametrize("options, message", [
     (["--eps", "0"], "eps"), (["--eps", "-0.1"], "eps"), (["--eps", "1"], "eps"),
     (["--abs-tol", "-1"], "abs_tol"), (["--eps", "nan"], "eps"),
+    (["--budget", "0"], "budget must be a positive"), (["--budget", "-5"], "budget must be a positive"),
+    (["--max-error", "nan"], "max error must be"), (["--max-error", "0"], "max error must be"),
+    (["--layout", "blocks", "--budget", "1000"], "use layout 'auto'"),
 ])
 def test_impossible_options(tmp_path, capsys, baked_file, options, message):
     out = tmp_path / "out"
@@ -403,19 +406,6 @@ def test_max_error_gets_the_fewest_bytes_that_reach_it(chosen_default):
     assert loose.report["bytes"]["total_one"] == fewest and loose.report["choice"]["limit_bytes"] is None
     with pytest.raises(JaxlmError, match="reaches a shaded error of 1e-09: the least is"):
         optimize(baked, progress=False, max_error=1e-9, eps=0.04)
-
-
-@pytest.mark.parametrize("options, message", [
-    (["--budget", "0"], "budget must be a positive"), (["--budget", "-5"], "budget must be a positive"),
-    (["--max-error", "nan"], "max error must be"), (["--max-error", "0"], "max error must be"),
-    (["--layout", "blocks", "--budget", "1000"], "use layout 'auto'"),
-])
-def test_impossible_choice_options(tmp_path, capsys, baked_file, options, message):
-    out = tmp_path / "out"
-    assert main(["optimize", str(baked_file), "-o", str(out), "-q", *options]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and message in err[0]
-    assert not out.exists()
 
 
 def test_summary_names_the_worst_map():

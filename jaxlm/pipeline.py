@@ -693,8 +693,8 @@ def _optimize(baked: Baked, stages: Stages, *, layout: str, eps: float, abs_tol:
             image = packing.values[:, columns][packing.source]                  # (H', W', 3)
             if direction:
                 enc = bc.encode_texture(image, kind="direction")
-            else:   # fitted to every texel (and padding tap) that reads it, then refined
-                enc = texel_refine.encode_read(image, texels[:, columns][reads.rows], reads, weights)[0]
+            else:   # fitted to every texel (and padding tap) that reads it (jaxlm.bc.texel_refine)
+                enc = texel_refine.encode_read(image, texels[:, columns][reads.rows], reads, weights)
         with stages.stage("decode_errors"):
             decoded = bc.decode_texture(enc)[remap_xy[:, 1], remap_xy[:, 0]]
             textures[name] = {"format": int(enc.dxgi_format), "bytes": int(enc.data.size),

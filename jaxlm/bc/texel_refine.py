@@ -137,22 +137,20 @@ def pixel_targets(values: np.ndarray, reads: Reads, unread: np.ndarray) -> np.nd
 
 def encode_read(image: np.ndarray, values: np.ndarray, reads: Reads, weights: np.ndarray | None = None,
                 *, steps: int = DEFAULT_STEPS, polish_rounds: int = DEFAULT_POLISH_ROUNDS,
-                progress: bool = False) -> tuple[EncodedTexture, dict]:
+                progress: bool = False) -> EncodedTexture:
     """One lighting map of a packed atlas encoded for its reads and refined.
 
     image float32 (H', W', 3): the packed map as laid out (its value stays where no read
     lands); values float (K, 3): the baked value of every read; weights: `read_weights`
-    (computed when None). Returns the BC6H UF16 EncodedTexture and {"loss_encoded",
-    "loss_refined"}: Σ w·(m(d) − ȳ)² before and after `refine` (float64).
+    (computed when None); steps, polish_rounds: `refine`'s (both 0: no refinement). Returns
+    the BC6H UF16 EncodedTexture.
     """
     weights = read_weights(reads) if weights is None else weights
     target = pixel_targets(values, reads, image)
     encoded = encode_texture(target, "lighting", weights=texel_blocks(weights), progress=progress)
-    stats = {"loss_encoded": weighted_loss(encoded, target, weights)}
     if steps or polish_rounds:
         encoded = refine(encoded, target, weights, steps=steps, polish_rounds=polish_rounds, progress=progress)
-    stats["loss_refined"] = weighted_loss(encoded, target, weights)
-    return encoded, stats
+    return encoded
 
 
 def texel_blocks(weights: np.ndarray) -> np.ndarray:

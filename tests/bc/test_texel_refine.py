@@ -97,10 +97,11 @@ def test_refine_never_makes_a_block_worse_and_helps():
 
 def test_encode_read_is_deterministic_and_beats_the_unweighted_encode():
     reads, values, image = random_layout(seed=2)
-    a, stats = texel_refine.encode_read(image, values, reads, steps=8, polish_rounds=1)   # compiled above
-    b, _ = texel_refine.encode_read(image.copy(), values.copy(), reads, steps=8, polish_rounds=1)
+    a = texel_refine.encode_read(image, values, reads, steps=8, polish_rounds=1)   # compiled above
+    b = texel_refine.encode_read(image.copy(), values.copy(), reads, steps=8, polish_rounds=1)
     np.testing.assert_array_equal(a.data, b.data)
-    assert stats["loss_refined"] <= stats["loss_encoded"]
+    unrefined = texel_refine.encode_read(image, values, reads, steps=0, polish_rounds=0)
+    assert per_read_loss(a, reads, values) <= per_read_loss(unrefined, reads, values)
     plain = encode_texture(image, "lighting", iterations=1, polish_rounds=0, refine_steps=0)
     assert per_read_loss(a, reads, values) < 0.9 * per_read_loss(plain, reads, values)
 

@@ -29,7 +29,17 @@ Layouts:
   (overlay_bins). The indirection holds one entry per block (jaxlm.blocks.shared), 2 bits
   per texel instead of 32.
 
-Never worse than identity (`fallback`, on by default): a layout that takes no fewer bytes
+The choice (layout "auto", the default; `choose`): identity, blocks and optimized at eps
+CHOICE_EPS (or the eps given) are merged and their bytes predicted exactly from the merge
+(`packed_bytes`); then, for the residency asked ("one" config resident by default, or
+"both"), the fewest bytes within an error bound (max_error; by default identity's shaded
+error + DEFAULT_MARGIN with the worst map within BALANCE x the mean), or the least shaded
+error within a byte budget. The atlas size follows from layout and eps: a reduced-resolution
+bake is not something optimize can make (resampling the baked atlas would bleed across the
+gutters of charts packed for full resolution). report.json "choice" records every candidate.
+
+Never worse than identity (`fallback`, on by default for explicit layouts; the choice always
+has identity among its candidates): a layout that takes no fewer bytes
 than the identity layout with one config resident is checked against the identity layout's
 mean lighting RMSLE. A layout loses when it is no better on either; then the blocks layout
 is tried (unless it was the one asked for) and shipped if it does not lose, else identity.
@@ -492,14 +502,11 @@ def _loses(report: dict, identity: dict) -> bool:
 # --------------------------------------------------------------------------- the choice
 @dataclass
 class Candidate:
-    """One layout at one eps for `choose`: its merge (`_merge_stage`, None once ruled out),
-    timed in its own stages, the bytes it will take (`packed_bytes`) and, once encoded, its
-    Optimized."""
+    """One layout at one eps for `choose`: the bytes it will take (`packed_bytes`) and, once
+    encoded, its Optimized."""
 
     layout: str
     eps: float
-    stages: Stages
-    merge: tuple | None
     bytes: dict
     optimized: Optimized | None = None
 
@@ -529,9 +536,9 @@ def packed_bytes(baked: Baked, layout: str, merged: Merged, sharing: BlockSharin
 
 def choose(baked: Baked, *, eps_grid, budget: int | None, resident: str, max_error: float | None,
            log, on_stage, **options) -> Optimized:
-    """Layout "auto" of `optimize` (module doc, "The choice"): identity and CHOICE_LAYOUTS at
-    every eps of eps_grid are merged, their bytes with `resident` configs resident known from
-    that (`packed_bytes`); the candidates within the byte limit are encoded as the rule needs:
+    """Layout "auto" of `optimize`: identity and CHOICE_LAYOUTS at every eps of eps_grid are
+    merged, their bytes with `resident` configs resident known from that (`packed_bytes`); the
+    candidates within the byte limit are encoded as the rule needs:
     - a bound on the error (max_error, or by default identity's shaded error + DEFAULT_MARGIN
       and the worst map within BALANCE x the mean): the fewest bytes that meets it, trying the fitting
       candidates in order of bytes (finer eps first on ties) until one does;
@@ -543,14 +550,15 @@ def choose(baked: Baked, *, eps_grid, budget: int | None, resident: str, max_err
     key = f"total_{resident}"
 
     def candidate(layout: str, eps: float) -> Candidate:
-        stages = Stages(f"jaxlm optimize ({layout if layout == IDENTITY else f'{layout} eps {100 * eps:g}%'})",
-                        log=log, on_stage=on_stage)
-        merge = _merge_stage(baked, stages, layout=layout, eps=eps, **options)
-        return Candidate(layout, eps, stages, merge, packed_bytes(baked, layout, *merge))
+        merge = _merge_stage(baked, Stages(), layout=layout, eps=eps, **options)
+        # Only the bytes are kept: nine merges of 12 M texels would not fit in memory together;
+        # the few candidates encoded merge again (the same seed gives the same merge).
+        return Candidate(layout, eps, packed_bytes(baked, layout, *merge))
 
     def encoded(c: Candidate) -> Optimized:
         if c.optimized is None:
-            c.optimized = _optimize(baked, c.stages, layout=c.layout, eps=c.eps, merge=c.merge, **options)
+            stages = Stages(f"jaxlm optimize ({c.name})", log=log, on_stage=on_stage)
+            c.optimized = _optimize(baked, stages, layout=c.layout, eps=c.eps, **options)
         return c.optimized
 
     candidates = [candidate(IDENTITY, eps_grid[0])]
@@ -559,9 +567,6 @@ def choose(baked: Baked, *, eps_grid, budget: int | None, resident: str, max_err
     default = budget is None and max_error is None
     limit = budget if budget is not None else identity["bytes"][key] if max_error is None else np.inf
     fits = [c for c in candidates if c.bytes[key] <= limit]
-    for c in candidates:
-        if c not in fits:
-            c.merge = None   # ruled out: free its merge
     if not fits:
         smallest = min(candidates, key=lambda c: c.bytes[key])
         raise JaxlmError(f"no layout fits the budget of {budget:,} bytes with {resident} config(s) resident: "
@@ -580,8 +585,9 @@ def choose(baked: Baked, *, eps_grid, budget: int | None, resident: str, max_err
               np.isinf(limit) else int(limit), "bound": bound, "eps_tried": list(eps_grid),
               "rule": "fewest bytes within the bound" if bound else "least shaded error within the budget",
               "chosen": chosen.name, "candidates": [_candidate_record(c, key, limit, chosen, identity) for c in candidates]}
+    stages = Stages("jaxlm optimize (choice)", log=log, on_stage=on_stage)
     for line in _choice_lines(record, key):
-        chosen.stages.say(line)
+        stages.say(line)
     chosen.optimized.report["choice"] = record
     return chosen.optimized
 
@@ -666,13 +672,12 @@ def encoder_reads(baked: Baked, packing: Packing, layout: str) -> texel_refine.R
 
 
 def _optimize(baked: Baked, stages: Stages, *, layout: str, eps: float, abs_tol: float, method: str,
-              seed: int, progress: bool, merge: tuple[Merged, BlockSharing | None] | None = None) -> Optimized:
-    """One layout of `optimize` (checked options, validated non-empty baked), timed in `stages`;
-    merge: the `_merge_stage` result when it already ran (the choice's candidates)."""
+              seed: int, progress: bool) -> Optimized:
+    """One layout of `optimize` (checked options, validated non-empty baked), timed in `stages`."""
     texels = baked.texels
     n = len(texels)
     options = dict(layout=layout, eps=eps, abs_tol=abs_tol, method=method, seed=seed, progress=progress)
-    merged, sharing = merge or _merge_stage(baked, stages, **options)
+    merged, sharing = _merge_stage(baked, stages, **options)
     if layout == BLOCKS:
         packing = stages.run("blocks", block_packing, merged, baked, sharing)
     else:

@@ -21,7 +21,7 @@ import os  # noqa: E402
 import sys  # noqa: E402
 
 from jaxlm.contracts.errors import JaxlmError  # noqa: E402
-from jaxlm.contracts.interrupts import committed  # noqa: E402
+from jaxlm.contracts.interrupts import committed, held  # noqa: E402
 
 # The pipeline order: scene -> bake -> merge -> optimize -> verify -> render -> report.
 SUBCOMMANDS = ("bake", "merge", "optimize", "verify", "render", "export", "view", "report", "encode")
@@ -109,9 +109,21 @@ def main(argv: list[str] | None = None) -> int:
     return code
 
 
+def _make_tqdm_lock() -> None:
+    """tqdm makes its write lock on first use (a bar or a progress line). A stop signal inside
+    that leaves tqdm with none, and every later write, the stop message's included, fails
+    (AttributeError: '_lock'): make it now, with the signals held back. Subclasses (tqdm.auto's)
+    inherit it."""
+    from tqdm import tqdm
+
+    with held():
+        tqdm.get_lock()
+
+
 def _run(args: argparse.Namespace) -> int:
     """args.func(args) with every failure turned into one line and an exit code."""
     try:
+        _make_tqdm_lock()
         code = int(args.func(args) or 0)
     except JaxlmError as e:
         print(f"jaxlm {args.command}: error: {e}", file=sys.stderr)

@@ -49,9 +49,10 @@ def _on_stop_signal(signum, frame) -> None:
         return   # the run already unwinds from a stop: raising again would cut its cleanup short
     if signum in signal.pthread_sigmask(signal.SIG_BLOCK, []):
         # inside a held() step (a rename into place and its record): the signal came just
-        # before the block, and Python runs its handler late. Pending again, it is delivered
-        # when the step ends.
-        os.kill(os.getpid(), signum)
+        # before the block, and Python runs its handler late. Pending again on this (the main)
+        # thread, it is delivered when the step ends; sent to the process instead, another
+        # thread (JAX's, numba's) could take it at any later moment.
+        signal.pthread_kill(threading.get_ident(), signum)
         return
     if _cannot_raise_here(frame):
         threading.Timer(REDELIVER_S, os.kill, (os.getpid(), signum)).start()

@@ -25,5 +25,7 @@ def run(args) -> int:
     if problems:
         print(f"jaxlm verify: {len(problems)} problem(s) in {args.out}", file=sys.stderr)
         return 1
-    print(f"jaxlm verify: {args.out} is valid")
+    from jaxlm.cli import echo
+
+    echo(f"jaxlm verify: {args.out} is valid")   # a closed stdout (`| head -c 1`) keeps the verdict
     return 0

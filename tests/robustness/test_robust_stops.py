@@ -49,3 +49,55 @@ def test_a_stop_whose_handler_runs_inside_a_held_step_waits_for_its_end(armed):
             stops._on_stop_signal(signal.SIGTERM, None)   # as if it had come before the block
             steps.append("renamed and recorded")
     assert steps == ["renamed and recorded"] and stops.exit_code() == 128 + signal.SIGTERM
+
+
+def test_the_run_makes_tqdms_lock_first_with_the_signals_held(monkeypatch):
+    """tqdm makes its write lock on first use; a Ctrl-C inside that left tqdm without one, and
+    the 'interrupted' message then failed with a traceback (CI, `jaxlm bake` stopped at 0.1 s)."""
+    import argparse
+
+    from tqdm import std
+
+    from jaxlm import cli
+
+    masks = []
+    make = std.TqdmDefaultWriteLock.__init__
+
+    def recording(self):
+        masks.append(signal.pthread_sigmask(signal.SIG_BLOCK, []))
+        make(self)
+
+    monkeypatch.delattr(std.tqdm, "_lock", raising=False)
+    monkeypatch.setattr(std.TqdmDefaultWriteLock, "__init__", recording)
+    seen = []
+    args = argparse.Namespace(command="probe", func=lambda a: seen.append(hasattr(std.tqdm, "_lock")))
+    assert cli._run(args) == 0
+    assert seen == [True] and len(masks) == 1 and set(STOP_SIGNALS) <= masks[0]
+
+
+def test_verify_keeps_its_verdict_when_stdout_closes(monkeypatch, tmp_path):
+    """`jaxlm verify ... | head -c 1`: the reader left after the first byte; the verdict is the
+    exit code, not a 'pipe closed' error (CI: unbuffered print wrote the newline after head left)."""
+    import argparse
+    import sys
+
+    from jaxlm import cli
+    from jaxlm.cli import verify
+
+    class ClosedPipe:
+        def __init__(self):
+            self.file = open(tmp_path / "stdout", "w")
+
+        def write(self, text):
+            raise BrokenPipeError(32, "Broken pipe")
+
+        def flush(self):
+            pass
+
+        def fileno(self):
+            return self.file.fileno()
+
+    monkeypatch.setattr(verify, "verify", lambda baked, out: [])
+    monkeypatch.setattr(sys, "stdout", ClosedPipe())
+    args = argparse.Namespace(command="verify", func=verify.run, baked="baked.npz", out="out")
+    assert cli._run(args) == 0

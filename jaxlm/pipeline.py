@@ -664,10 +664,12 @@ def _merge_stage(baked: Baked, stages: Stages, *, layout: str, eps: float, abs_t
 
 def encoder_reads(baked: Baked, packing: Packing, layout: str) -> texel_refine.Reads:
     """The runtime's reads of a layout's packed atlas (jaxlm.bc.texel_refine): every texel and
-    every padding pixel a bilinear tap can read, through the indirection (identity: the
-    rounded-up atlas itself)."""
-    atlas = packing.size if packing.indirection is None else baked.atlas_size
-    readable = shared.reachable_pixels(baked.texel_xy, tapped_pixels(baked), baked.atlas_size, atlas)
+    its 8 neighbours (the padding pixels taps beside a chart read), through the indirection
+    (identity: the rounded-up atlas itself). Not `tapped_pixels`, which rasterizes the mesh
+    again (11 s of a 2048² bake): on the GI crop of benchmarks/refine.py it gives 42,364 reads
+    to these 41,783 and the same render error (0.02547)."""
+    w, h = packing.size if packing.indirection is None else baked.atlas_size
+    readable = shared.reachable_pixels(baked.texel_xy, np.zeros((h, w), bool), (w, h), (w, h))
     return texel_refine.runtime_reads(baked.texel_xy, readable, packing.size, packing.indirection, layout)
 
 

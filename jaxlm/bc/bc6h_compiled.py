@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import numba
 import numpy as np
+from tqdm import tqdm
 
 from jaxlm.bc import bc6h, layout
 from jaxlm.contracts.errors import JaxlmError
@@ -501,8 +502,8 @@ def _pack_block(mode, ends, partition, index, out):
 
 @numba.njit(cache=True)
 def _encode_block(target, interp, tangent, signed, table, fractions, iterations, polish,
-                  keep11, delta_modes, delta_rounds, partitions, two_modes, mode_budget, skip_below,
-                  fit_iterations, ends_out, index_out):
+                  keep11, delta_modes, delta_rounds, partitions, two_modes, mode_budget,
+                  skip_below, fit_iterations, ends_out, index_out):
     """The best candidate of one block (target, interp, tangent float64 (16,3)): writes its
     endpoints int64 (4,3) and indices (16,); returns (error, mode, partition)."""
     q0, q1, index = np.empty(3, np.int64), np.empty(3, np.int64), np.empty(16, np.int64)
@@ -570,8 +571,7 @@ def _encode_blocks(x, half, signed, log, table, fractions, iterations, polish, k
         err[b], mode[b], partition = _encode_block(
             target, interp, tangent, signed, table, fractions, iterations, polish, keep11,
             delta_modes, delta_rounds, partitions, two_modes, mode_budget, skip_below,
-            fit_iterations,
-            ends, index)
+            fit_iterations, ends, index)
         _pack_block(mode[b], ends, partition, index, out[b])
     return out, err, mode
 
@@ -589,15 +589,20 @@ def encode_scored(x: np.ndarray, *, modes=tuple(range(1, 15)), partitions: int =
     """Sanitized blocks float32 (B,16,3) → (blocks uint8 (B,16), each block's error as
     scored float64 (B,), its mode int64 (B,)); options as `encode`, not checked."""
     x = np.ascontiguousarray(x, np.float32)
+    # Fixed argument types: numba compiles once per type signature (an int skip_below
+    # would compile the whole encoder again).
     return _encode_blocks(
-        x, x.astype(np.float16).view(np.uint16), signed, metric == "log", metric_table(metric),
-        np.array(bc6h.AXIS_FRACTIONS[:axis_starts], np.float64), iterations, polish,
-        11 in modes, np.array([m for m in modes if m in (12, 13, 14)], np.int64), rounds, partitions,
-        _by_precision(modes), mode_budget, skip_below, fit_iterations)
+        x, x.astype(np.float16).view(np.uint16), bool(signed), metric == "log",
+        metric_table(metric), np.array(bc6h.AXIS_FRACTIONS[:axis_starts], np.float64),
+        int(iterations), bool(polish), 11 in modes,
+        np.array([m for m in modes if m in (12, 13, 14)], np.int64), int(rounds),
+        int(partitions), _by_precision(modes), int(mode_budget), float(skip_below),
+        int(fit_iterations))
 
 
 def encode(blocks, *, signed: bool = False, metric: str = "log", retry_above: float = np.inf,
-           retry: dict | None = None, **options) -> np.ndarray:
+           retry: dict | None = None, progress: bool = False, chunk: int = 16384,
+           **options) -> np.ndarray:
     """Encode 4×4 blocks float (B,16,3) as BC6H, each block in the best of `modes` (1-14;
     mode 11 is always fitted first, the others start from it, and it counts only if in
     `modes`). Options (`encode_scored`):
@@ -614,6 +619,7 @@ def encode(blocks, *, signed: bool = False, metric: str = "log", retry_above: fl
     Blocks whose error is still above `retry_above` are encoded again with the options
     `retry` (a wider search) and keep the better of the two: the error of an image sits in
     few blocks (on the benchmark's HDR images the worst 5% hold three quarters of it).
+    Blocks go through in chunks of `chunk` (a progress bar if `progress`).
     Values BC6H cannot hold are replaced and warned about (bc6h.sanitize). Returns uint8
     (B,16); the same input and options give the same bytes (each block is encoded alone).
     """
@@ -624,12 +630,18 @@ def encode(blocks, *, signed: bool = False, metric: str = "log", retry_above: fl
         check_options(metric=metric, **each)
     x, counts = bc6h.sanitize(blocks, signed=signed)
     bc6h.warn_counts(counts)
-    data, err, _ = encode_scored(x, signed=signed, metric=metric, **options)
-    hard = np.flatnonzero(err > retry_above) if retry is not None else []
-    if len(hard):
-        again, err_again, _ = encode_scored(x[hard], signed=signed, metric=metric, **retry)
-        better = err_again < err[hard]
-        data[hard[better]] = again[better]
+    data = np.empty((len(x), 16), np.uint8)
+    for start in tqdm(range(0, len(x), chunk), desc="BC6H", unit="chunk",
+                      disable=None if progress else True):
+        part = x[start:start + chunk]
+        out, err, _ = encode_scored(part, signed=signed, metric=metric, **options)
+        hard = np.flatnonzero(err > retry_above) if retry is not None else []
+        if len(hard):
+            again, err_again, _ = encode_scored(part[hard], signed=signed, metric=metric,
+                                                **retry)
+            better = err_again < err[hard]
+            out[hard[better]] = again[better]
+        data[start:start + len(part)] = out
     return data
 
 

@@ -106,7 +106,7 @@ def encode_blocks(blocks: np.ndarray, quality: str, *, signed: bool = False,
         raise JaxlmError(f"encode: quality must be one of {tuple(PRESETS)}, got {quality!r}")
     encoder, options = PRESETS[quality]
     if encoder == "compiled":
-        return bc6h_compiled.encode(blocks, signed=signed, **options)
+        return bc6h_compiled.encode(blocks, signed=signed, progress=progress, **options)
     return bc6h_modes.encode(blocks, signed=signed, progress=progress, **options)
 
 

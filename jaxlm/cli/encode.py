@@ -18,7 +18,10 @@ def register(subparsers) -> None:
     p.add_argument("image", help=f"input image ({', '.join(SUFFIXES)})")
     p.add_argument("-o", "--output", required=True, help="output .dds (written atomically)")
     p.add_argument("--quality", choices=tuple(PRESETS), default="default",
-                   help="fast: a preview; default; best: the slowest, lowest error (default: default)")
+                   help="fast: a preview, faster than ISPC's basic profile; default: lower error; "
+                        "both run the compiled encoder (its first run compiles it, about a minute, "
+                        "then it is cached); best: the JAX search, slowest, lowest error "
+                        "(default: default)")
     p.add_argument("--format", choices=tuple(FORMATS), default="uf16",
                    help="uf16 (unsigned; negatives become 0) or sf16 for signed data (default: uf16)")
     p.add_argument("--no-mips", dest="mips", action="store_false", help="write level 0 only")

@@ -32,9 +32,9 @@ Layouts:
 The choice (layout "auto", the default; `choose`): identity, blocks and optimized at eps
 CHOICE_EPS (or the eps given) are merged and their bytes predicted exactly from the merge
 (`packed_bytes`); then, for the residency asked ("one" config resident by default, or
-"both"), the fewest bytes within an error bound (max_error; by default identity's shaded
-error + DEFAULT_MARGIN with the worst map within BALANCE x the mean), or the least shaded
-error within a byte budget. The atlas size follows from layout and eps: a reduced-resolution
+"both"), the fewest bytes within max_error, the least shaded error within a byte budget,
+or by default the least shaded error x bytes within identity's bytes, the worst map within
+BALANCE x the mean (or identity's own ratio). The atlas size follows from layout and eps: a reduced-resolution
 bake is not something optimize can make (resampling the baked atlas would bleed across the
 gutters of charts packed for full resolution). report.json "choice" records every candidate.
 
@@ -91,10 +91,8 @@ RESIDENT = ("one", "both")   # configs a game keeps resident: one of hq/lq (what
 DEFAULT_RESIDENT = "one"
 CHOICE_LAYOUTS = (BLOCKS, "optimized")   # what `choose` tries besides identity
 CHOICE_EPS = (0.005, 0.01, 0.02, 0.04)   # the eps `choose` tries (the rate-distortion benchmark's)
-# With neither budget nor max error: the fewest bytes whose shaded error exceeds identity's by at
-# most log2(1.002) (0.2 % luminance on average: a tenth of the benchmark's "2 % off" line) and
-# whose worst lighting map is within BALANCE x the mean (or identity's own ratio, if larger).
-DEFAULT_MARGIN = float(np.log2(1.002))
+# With neither budget nor max error: the worst lighting map's RMSLE may be at most BALANCE x
+# the mean (or identity's own ratio, if larger).
 BALANCE = 1.5
 BLOCK_MERGE_METHOD = "exact"   # the blocks layout's merge of whole blocks (module doc)
 REL_FLOOR = 1e-3
@@ -539,11 +537,11 @@ def choose(baked: Baked, *, eps_grid, budget: int | None, resident: str, max_err
     """Layout "auto" of `optimize`: identity and CHOICE_LAYOUTS at every eps of eps_grid are
     merged, their bytes with `resident` configs resident known from that (`packed_bytes`); the
     candidates within the byte limit are encoded as the rule needs:
-    - a bound on the error (max_error, or by default identity's shaded error + DEFAULT_MARGIN
-      and the worst map within BALANCE x the mean): the fewest bytes that meets it, trying the fitting
+    - max_error: the fewest bytes whose shaded error is within it, trying the fitting
       candidates in order of bytes (finer eps first on ties) until one does;
-    - a budget alone: the least shaded error within it, trying per layout its finest fitting
-      eps (a coarser eps of the same layout merges more and is not more accurate).
+    - a budget alone: the least shaded error within it, per layout its finest fitting eps;
+    - neither (the default): the least shaded error x bytes within identity's bytes, per
+      layout its finest fitting eps, the worst map within BALANCE x the mean (or identity's).
     The byte limit is the budget, else identity's bytes (by default: never more than identity)
     or none (max_error alone). One line per candidate; report.json "choice". JaxlmError where
     nothing fits or meets the bound."""
@@ -571,19 +569,24 @@ def choose(baked: Baked, *, eps_grid, budget: int | None, resident: str, max_err
         smallest = min(candidates, key=lambda c: c.bytes[key])
         raise JaxlmError(f"no layout fits the budget of {budget:,} bytes with {resident} config(s) resident: "
                          f"the smallest is {smallest.name} at {smallest.bytes[key]:,} bytes")
-    if default:
-        bound = {"shaded_dlog2": identity["shaded_dlog2"]["max"] + DEFAULT_MARGIN,
-                 "worst_vs_mean_lighting": max(BALANCE, identity["worst_vs_mean_lighting"])}
+    if max_error is not None:
+        bound, rule = {"shaded_dlog2": max_error}, "fewest bytes within the bound"
+        chosen = _fewest_bytes_within(fits, bound, key, encoded)
     else:
-        bound = None if max_error is None else {"shaded_dlog2": max_error}
-    chosen = _fewest_bytes_within(fits, bound, key, encoded) if bound else _least_error(fits, key, encoded)
+        # The default weighs a relative change in bytes as much as one in error: least
+        # error x bytes, among candidates whose worst map is no further from the mean than
+        # BALANCE x (or identity's own ratio); a budget alone: least error.
+        bound = {"worst_vs_mean_lighting": max(BALANCE, identity["worst_vs_mean_lighting"])} if default else None
+        rule = ("least shaded error x bytes within identity's bytes" if default
+                else "least shaded error within the budget")
+        score = (lambda c: _error(c) * c.bytes[key]) if default else _error
+        chosen = _least_score(fits, key, encoded, score, bound)
     if chosen is None:
         best = min((c for c in fits if c.optimized is not None), key=_error)
         raise JaxlmError(f"no layout within {'the budget' if budget is not None else 'any size'} reaches a "
                          f"shaded error of {max_error:g}: the least is {_error(best):.5f} ({best.name})")
     record = {"resident": resident, "budget": budget, "max_error": max_error, "limit_bytes": None if
-              np.isinf(limit) else int(limit), "bound": bound, "eps_tried": list(eps_grid),
-              "rule": "fewest bytes within the bound" if bound else "least shaded error within the budget",
+              np.isinf(limit) else int(limit), "bound": bound, "eps_tried": list(eps_grid), "rule": rule,
               "chosen": chosen.name, "candidates": [_candidate_record(c, key, limit, chosen, identity) for c in candidates]}
     stages = Stages("jaxlm optimize (choice)", log=log, on_stage=on_stage)
     for line in _choice_lines(record, key):
@@ -612,15 +615,16 @@ def _fewest_bytes_within(fits: list, bound: dict, key: str, encoded) -> Candidat
     return None
 
 
-def _least_error(fits: list, key: str, encoded) -> Candidate:
-    """Of each layout's finest fitting eps, the candidate of least shaded error (fewer bytes on a tie)."""
+def _least_score(fits: list, key: str, encoded, score, bound: dict | None) -> Candidate:
+    """Of each layout's finest fitting eps (a coarser eps of a layout merges more: not more
+    accurate), the candidate of least score(candidate) (fewer bytes on a tie) among those
+    meeting the bound (identity, at the finest eps, always does)."""
     finest = {}
     for c in fits:
         if c.layout not in finest or c.eps < finest[c.layout].eps:
             finest[c.layout] = c
-    for c in finest.values():
-        encoded(c)
-    return min(finest.values(), key=lambda c: (_error(c), c.bytes[key]))
+    ok = [c for c in finest.values() if _meets(encoded(c).report, bound or {})]
+    return min(ok, key=lambda c: (score(c), c.bytes[key]))
 
 
 def _candidate_record(c: Candidate, key: str, limit: float, chosen: Candidate, identity: dict) -> dict:

@@ -345,11 +345,12 @@ def chosen_default():
     return optimize(flat_walls_baked(), progress=False, log=lines.append), lines
 
 
-def test_default_choice_takes_the_fewest_bytes_within_identitys_error(chosen_default):
-    """Flat walls: blocks eps shares them for fewer one-config bytes at identity's error, so the
-    default (one config resident) ships it; every candidate gets a line, the bytes it
-    predicted are the bytes it wrote, and every fitting candidate with fewer bytes failed."""
-    from jaxlm.pipeline import CHOICE_EPS, DEFAULT_MARGIN
+def test_default_choice_takes_the_least_error_times_bytes(chosen_default):
+    """Flat walls: blocks shares them for fewer one-config bytes at identity's error, so the
+    default (one config resident) ships it: the least shaded error x bytes of the encoded
+    candidates, all within identity's bytes; every candidate gets a line and the bytes it
+    predicted are the bytes it wrote."""
+    from jaxlm.pipeline import CHOICE_EPS
 
     shipped, lines = chosen_default
     choice = shipped.report["choice"]
@@ -358,13 +359,13 @@ def test_default_choice_takes_the_fewest_bytes_within_identitys_error(chosen_def
     chosen = cands[choice["chosen"]]
     assert shipped.report["layout"] == chosen["layout"] == "blocks" and chosen["chosen"]
     assert chosen["total_one"] == shipped.report["bytes"]["total_one"] < cands["identity"]["total_one"]
-    assert shipped.report["shaded_dlog2"]["max"] <= cands["identity"]["shaded_dlog2"] + DEFAULT_MARGIN
     assert choice["limit_bytes"] == cands["identity"]["total_one"]
-    for c in cands.values():
-        if c["encoded"] and not c["chosen"] and c["total_one"] < chosen["total_one"]:
-            assert c["shaded_dlog2"] > choice["bound"]["shaded_dlog2"]
+    encoded = [c for c in cands.values() if c["encoded"]]
+    assert len(encoded) >= 2 and all(c["fits"] for c in encoded)
+    assert chosen["shaded_dlog2"] * chosen["total_one"] == min(c["shaded_dlog2"] * c["total_one"] for c in encoded)
+    assert shipped.report["worst_vs_mean_lighting"] <= choice["bound"]["worst_vs_mean_lighting"]
     assert sum(line.split(": ", 1)[1].startswith("candidate ") for line in lines) == len(cands)
-    assert any(f"chose {choice['chosen']}: fewest bytes within the bound" in line for line in lines)
+    assert any(f"chose {choice['chosen']}: least shaded error x bytes" in line for line in lines)
 
 
 @pytest.mark.parametrize("layout", ["identity", "blocks", "optimized"])

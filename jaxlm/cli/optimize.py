@@ -15,10 +15,9 @@ def register(subparsers) -> None:
                     "OUT/{hq,lq}_{dir,dom,b0,b1,b2}.dds, OUT/indirection.dds (the runtime's "
                     "lookup, R16G16_UINT; per 4x4 block for --layout blocks, none for --layout "
                     "identity), OUT/optimized.npz and OUT/report.json (all or nothing). By default "
-                    "(--layout auto) it chooses the layout and eps itself: the fewest bytes (with "
-                    "--resident configs resident) whose shaded error is within 0.2%% luminance of "
-                    "identity's, or what --budget and --max-error ask for, printing one line per "
-                    "candidate. An explicit --layout that loses to identity on both bytes (one config "
+                    "(--layout auto) it chooses the layout and eps itself: the least shaded error x bytes "
+                    "(with --resident configs resident) within identity's bytes, or what --budget and "
+                    "--max-error ask for, printing one line per candidate. An explicit --layout that loses to identity on both bytes (one config "
                     "resident) and error is replaced by the blocks layout if that does not lose, "
                     "else by identity.")
     p.add_argument("baked", help="baked.npz from `jaxlm bake`")

@@ -54,6 +54,13 @@ Only sampled effects are denoised (sky, rect lights, indirect: `Lighting.stochas
 lights are exact (`Lighting.delta`) and are recombined untouched by the lighting stage's own
 `combine` (b maps add; dom/dir from the stronger part). A chart of one texel, or a few, is
 left nearly as noisy as it came: there is nothing around it in the atlas to average with.
+
+Memory (issue 16): after OIDN (which, where it runs, sees the whole atlas), the denoiser works
+on bands of `BAND_TEXELS` texels' atlas rows, each read with `HALO_ROWS` rows above and below:
+the reach of the variance pooling and the a-trous levels, so a band's texels come out as the
+same bytes as from the whole atlas at once (tests/bake/test_denoise_noise.py). Its working
+memory is then that of a band, not of the atlas (benchmarks/denoise_bands.py); what does grow
+with the atlas is its output and the per-texel noise report (~0.2 kB a texel).
 """
 
 from __future__ import annotations
@@ -680,6 +687,8 @@ def denoise_lighting(lighting, samples, *, enabled: bool = True, smooth: bool = 
         lo, hi = max(y0 - halo, 0), min(y1 + halo, int(samples.atlas_size[1]))
         idx = np.sort(by_row[row_start[lo]:row_start[hi]])
         core = (y[idx] >= y0) & (y[idx] < y1)
+        if not core.any():                   # empty rows at the atlas's top
+            continue
         band = _denoise_band(job, idx, lo, hi - lo, core)
         for into, part in zip((texels, before, after, quiet, lit), band):
             into[idx[core]] = part

@@ -27,8 +27,9 @@ ALL_MODES = tuple(range(1, 15))
 # with every mode tried (4, 5, 8, 9 and 14 won under 0.5%): fast tries only these.
 FAST_MODES = (1, 2, 3, 6, 7, 10, 11, 12, 13)
 # Each quality preset: (encoder, its options); benchmarks/bc6h.py measures them.
-# fast and default run the compiled encoder (bc6h_compiled). fast: mode 11 from the block's
-# principal axis with one LS refit, modes 12-13 quantized from it, FAST_MODES in the
+# fast and default run the compiled encoder (bc6h_compiled). fast: mode 11 from the best of
+# 3 axis starts with one LS refit (1 start: 26% higher RMSLE on the monastery lightmaps for
+# 4% more speed), modes 12-13 quantized from it, FAST_MODES in the
 # best-estimated partition, the highest-precision mode that stores it unclamped (and any
 # clamped one above it), and no two-region search for blocks whose one-region error is
 # already below 3e-3 (squared log error summed over the block's 48 values). default: 3
@@ -39,7 +40,7 @@ FAST_MODES = (1, 2, 3, 6, 7, 10, 11, 12, 13)
 # (bc6h_modes): 8 partitions, every mode, refits, optax refinement of mode 11.
 PRESETS = {
     "fast": ("compiled", dict(modes=FAST_MODES, partitions=1, mode_budget=1, skip_below=3e-3,
-                              axis_starts=1, iterations=1, polish=False, rounds=0,
+                              axis_starts=3, iterations=1, polish=False, rounds=0,
                               fit_iterations=1)),
     "default": ("compiled", dict(modes=ALL_MODES, partitions=2, mode_budget=1,
                                  skip_below=1e-3, axis_starts=3, iterations=1, polish=True,

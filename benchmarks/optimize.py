@@ -100,7 +100,7 @@ def print_layouts(name: str, rows: list[dict]) -> None:
     auto = next((r for r in rows if r["layout"] == "auto"), None)
     if auto is not None:
         c = auto["report"]["choice"]
-        print(f"auto chose {c['chosen']} ({c['rule']}, {c['resident']} config(s) resident); candidates: "
+        print(f"auto chose {c['chosen']} ({c['rule']}, resident: {c['resident']}); candidates: "
               + ", ".join(f"{k['name']} {k['total_' + c['resident']]:,}" for k in c["candidates"]))
     opt = next((r for r in rows if r["layout"] == "optimized"), None)
     if auto is not None and auto["report"]["N"] >= 10_000_000:

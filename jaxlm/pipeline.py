@@ -88,6 +88,7 @@ from jaxlm.merging import criterion
 AUTO = "auto"   # choose the layout and eps (`choose`)
 LAYOUTS = (AUTO, "optimized", "sorted", "identity", BLOCKS)
 RESIDENT = ("one", "both")   # configs a game keeps resident: one of hq/lq (what a player runs) or both
+RESIDENT_WORDS = {"one": "one config resident", "both": "hq and lq resident"}
 DEFAULT_RESIDENT = "one"
 CHOICE_LAYOUTS = (BLOCKS, "optimized")   # what `choose` tries besides identity
 CHOICE_EPS = (0.005, 0.01, 0.02, 0.04)   # the eps `choose` tries (the rate-distortion benchmark's)
@@ -567,7 +568,7 @@ def choose(baked: Baked, *, eps_grid, budget: int | None, resident: str, max_err
     fits = [c for c in candidates if c.bytes[key] <= limit]
     if not fits:
         smallest = min(candidates, key=lambda c: c.bytes[key])
-        raise JaxlmError(f"no layout fits the budget of {budget:,} bytes with {resident} config(s) resident: "
+        raise JaxlmError(f"no layout fits the budget of {budget:,} bytes with {RESIDENT_WORDS[resident]}: "
                          f"the smallest is {smallest.name} at {smallest.bytes[key]:,} bytes")
     if max_error is not None:
         bound, rule = {"shaded_dlog2": max_error}, "fewest bytes within the bound"
@@ -643,7 +644,7 @@ def _choice_lines(record: dict, key: str) -> list[str]:
     """One line per candidate of a report.json "choice" record, then what was chosen and why."""
     lines = []
     for c in record["candidates"]:
-        head = f"candidate {c['name']}: {c[key]:,} bytes with {record['resident']} resident ({c['vs_identity']:.1%} of identity)"
+        head = f"candidate {c['name']}: {c[key]:,} bytes with {RESIDENT_WORDS[record['resident']]} ({c['vs_identity']:.1%} of identity)"
         if c["encoded"]:
             tail = (f"shaded error {c['shaded_dlog2']:.5f}, lighting RMSLE mean {c['mean_rmsle_lighting']:.5f}, "
                     f"worst {c['worst_map_lighting']} {c['worst_rmsle_lighting']:.5f}")

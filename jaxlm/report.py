@@ -176,7 +176,7 @@ def choice_table(report: dict) -> str:
     key = f"total_{choice['resident']}"
     columns = [key, "vs_identity", "fits", "encoded", "shaded_dlog2", "mean_rmsle_lighting",
                "worst_rmsle_lighting", "worst_map_lighting", "chosen"]
-    head = (f"Choice: {choice['chosen']} ({choice['rule']}; {choice['resident']} config(s) resident, "
+    head = (f"Choice: {choice['chosen']} ({choice['rule']}; resident: {choice['resident']}, "
             f"byte limit {choice['limit_bytes']}, bound {choice['bound']})")
     return _table(head, ["candidate", *columns], [[c["name"], *(c.get(k, "") for k in columns)]
                                                   for c in choice["candidates"]])

@@ -190,24 +190,28 @@ def balance_summary(report: dict) -> str:
             f"{report['worst_rmsle_lighting']:.5f} ({report['worst_vs_mean_lighting']:.2f}x the mean)")
 
 
-def shaded_errors(baked: Baked, encoded: dict, remap_xy: np.ndarray, chunk: int = 1 << 20) -> dict:
+def basis_luminance(values: np.ndarray) -> np.ndarray:
+    """One basis map's share of the RNM lighting's luminance without a normal map (b0, b1, b2
+    weighted 1/3 each, as jaxlm.rendering.shading; negative lighting as 0): values float32
+    (N, 3) -> float64 (N,). Summed over a config's three basis maps: its shaded luminance."""
+    return stored_values(values, False) @ LUMINANCE / 3
+
+
+def shaded_errors(baked: Baked, decoded_luminance: dict, chunk: int = 1 << 20) -> dict:
     """Texel-space proxy of the render error (report.json "shaded_dlog2"), per config: the mean
-    over the N texels of |Δ log2 luminance| between the RNM lighting the runtime shades
-    without a normal map (b0, b1, b2 weighted 1/3 each, as jaxlm.rendering.shading) from the
-    decoded maps at each texel's remap_xy and from the baked texels (negative lighting as 0);
-    luminance floors at 1e-3 of the baked mean as jaxlm.studies.view_error.render_error does.
-    encoded: TEXTURES name -> EncodedTexture. Returns {config: float, "max": the larger}."""
+    over the N texels of |Δ log2 luminance| between the RNM lighting the runtime shades from
+    the decoded maps and from the baked texels; luminance floors at 1e-3 of the baked mean as
+    jaxlm.studies.view_error.render_error does. decoded_luminance: config -> float64 (N,), the
+    sum of `basis_luminance` of its decoded basis maps at each texel's remap_xy (the encode
+    loop adds them up, so no map is decoded twice). Returns {config: float, "max": the larger}."""
     texels, out = baked.texels, {}
     for config in CONFIGS:
-        names = [f"{config}_{m}" for m in BASIS_MAPS]
-        decoded = [bc.decode_texture(encoded[t])[remap_xy[:, 1], remap_xy[:, 0]] for t in names]
-        columns = [texture_columns(t) for t in names]
-        lum_d, lum_x = np.empty(len(texels)), np.empty(len(texels))
+        columns = [texture_columns(f"{config}_{m}") for m in BASIS_MAPS]
+        lum_x = np.empty(len(texels))
         for s in range(0, len(texels), chunk):
-            x = sum(stored_values(texels[s:s + chunk, c], False) for c in columns) / 3
-            d = sum(stored_values(v[s:s + chunk], False) for v in decoded) / 3
-            lum_x[s:s + chunk], lum_d[s:s + chunk] = x @ LUMINANCE, d @ LUMINANCE
+            lum_x[s:s + chunk] = sum(basis_luminance(texels[s:s + chunk, c]) for c in columns)
         floor = 1e-3 * max(float(lum_x.mean()), 1e-12)
+        lum_d = decoded_luminance[config]
         out[config] = float(np.abs(np.log2(lum_d + floor) - np.log2(lum_x + floor)).mean())
     out["max"] = max(out[c] for c in CONFIGS)
     return out
@@ -695,6 +699,7 @@ def _optimize(baked: Baked, stages: Stages, *, layout: str, eps: float, abs_tol:
     stages.say(f"blocks: atlas {w}x{h} ({stages.seconds['blocks']:.1f} s)")
 
     encoded, textures = {}, {}
+    decoded_luminance = {config: np.zeros(n) for config in CONFIGS}   # for shaded_errors
     stages.seconds["encode"] = stages.seconds["decode_errors"] = 0.0
     with stages.stage("encode"):
         reads = encoder_reads(baked, packing, layout)
@@ -712,10 +717,13 @@ def _optimize(baked: Baked, stages: Stages, *, layout: str, eps: float, abs_tol:
             textures[name] = {"format": int(enc.dxgi_format), "bytes": int(enc.data.size),
                               **texture_errors(decoded, texels[:, columns], direction),
                               "replaced": dict(enc.stats)}  # values BC could not hold (see jaxlm.bc)
+            config, kind = name.split("_")
+            if kind in BASIS_MAPS:
+                decoded_luminance[config] += basis_luminance(decoded)
         encoded[name] = enc
         stages.say(f"encode {name}: format {enc.dxgi_format}, rmsle={textures[name]['rmsle']:.5f}")
 
-    shaded = stages.run("shaded_errors", shaded_errors, baked, encoded, remap_xy)
+    shaded = stages.run("shaded_errors", shaded_errors, baked, decoded_luminance)
     id_w, id_h = round_up4(baked.atlas_size)
     ind_bytes = 0 if indirection is None else indirection[..., 0].size * INDIRECTION_TEXEL_BYTES
     sizes = residency_bytes({t: v["bytes"] for t, v in textures.items()}, ind_bytes, id_w * id_h)

@@ -3,7 +3,9 @@
 `install()` runs as the CLI is imported, before numpy or JAX load, so no moment of a run
 sees Python's default Ctrl-C (a traceback) or JAX's. A signal that lands where a
 KeyboardInterrupt would do harm (a garbage-collection callback or a __del__, which would
-swallow it; an import, which it would leave half-initialised) is delivered again 50 ms later;
+swallow it; an import, which it would leave half-initialised) is delivered again 50 ms later,
+as is one that raised inside a callback from C (a ctypes callback of numba's LLVM, which
+Python can only report as "Exception ignored" with a traceback, and drop);
 and the stop request it records keeps any output from being committed in the meantime. A
 signal that lands while the run already unwinds from a stop (a redelivery, a second Ctrl-C,
 inside the removal of a temporary or the message) is only recorded; one whose handler runs
@@ -55,17 +57,36 @@ def _on_stop_signal(signum, frame) -> None:
         signal.pthread_kill(threading.get_ident(), signum)
         return
     if _cannot_raise_here(frame):
-        threading.Timer(REDELIVER_S, os.kill, (os.getpid(), signum)).start()
+        _deliver_again(signum)
         return
     raise KeyboardInterrupt
+
+
+def _deliver_again(signum: int) -> None:
+    threading.Timer(REDELIVER_S, os.kill, (os.getpid(), signum)).start()
+
+
+def _on_unraisable(unraisable) -> None:
+    """sys.unraisablehook: a stop raised where Python cannot pass the exception on (a callback
+    from C; frames cannot tell one apart) is delivered again instead of printed and lost."""
+    if _armed and unraisable.exc_type is not None and issubclass(unraisable.exc_type, KeyboardInterrupt):
+        _deliver_again(received[0] if received else signal.SIGINT)
+        return
+    _other_unraisablehook(unraisable)
+
+
+_other_unraisablehook = sys.unraisablehook
 
 
 def install() -> None:
     """Handle the stop signals (from the main thread only); until `begin`, a signal is only
     recorded, so one that comes while the CLI's modules load raises nowhere."""
+    global _other_unraisablehook
     if threading.current_thread() is threading.main_thread():
         for sig in STOP_SIGNALS:
             signal.signal(sig, _on_stop_signal)
+    if sys.unraisablehook is not _on_unraisable:
+        _other_unraisablehook, sys.unraisablehook = sys.unraisablehook, _on_unraisable
 
 
 def begin() -> bool:

@@ -101,3 +101,27 @@ def test_verify_keeps_its_verdict_when_stdout_closes(monkeypatch, tmp_path):
     monkeypatch.setattr(sys, "stdout", ClosedPipe())
     args = argparse.Namespace(command="verify", func=verify.run, baked="baked.npz", out="out")
     assert cli._run(args) == 0
+
+
+def test_a_stop_inside_a_callback_from_c_is_delivered_again_not_printed(monkeypatch, armed):
+    """A Ctrl-C whose handler ran inside numba's LLVM ctypes callback was printed as
+    'Exception ignored ... Traceback' and dropped (CI, `jaxlm bake` stopped at 1 s)."""
+    import ctypes
+    import time
+
+    reported = []
+    monkeypatch.setattr(stops, "_other_unraisablehook", reported.append)
+    stops.install()
+
+    compare_type = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.POINTER(ctypes.c_int), ctypes.POINTER(ctypes.c_int))
+
+    def compare(a, b):
+        stops._on_stop_signal(signal.SIGINT, None)   # as if the signal came inside the callback
+        return a[0] - b[0]
+
+    values = (ctypes.c_int * 2)(2, 1)
+    with pytest.raises(KeyboardInterrupt):
+        ctypes.CDLL(None).qsort(values, 2, ctypes.sizeof(ctypes.c_int), compare_type(compare))
+        time.sleep(10 * stops.REDELIVER_S)   # the signal comes again, outside the callback
+        pytest.fail("the stop was not delivered again")
+    assert reported == [] and stops.exit_code() == 130

@@ -4,14 +4,17 @@ Per texel, `samples` paths leave along the mixture of cosine lobes about b_k (th
 sampling, bounded weights max(0, b_k·ω)/pdf, self-normalised to their exact integrals).
 At each of the `bounces` path vertices x_j (two-sided diffuse, albedo ρ of the hit face,
 scene.albedo), with the path throughput T = Π ρ:
-- next-event estimation toward every delta and rect emitter, one shadow ray each:
-  T · colour · (irradiance at x_j per unit colour) / π;
+- next-event estimation, one shadow ray toward one delta or rect emitter, chosen with
+  probability p proportional to its unshadowed irradiance at x_j times its colour (mean RGB
+  summed over the configs): T · colour · (irradiance at x_j per unit colour) / (π p). Where the
+  emitters are not shadowed and share a colour, that is their sum exactly; it traces one ray
+  per vertex where next events toward every emitter traced one per emitter lighting x_j;
 - a cosine-weighted continuation ray about the hit normal; if it escapes, the sky adds T · L_sky
   (the sky's light at x_j); if it hits and j < bounces, the hit is the next vertex.
 The ray leaving the texel itself contributes nothing when it escapes: that is direct sky.
 Path geometry is traced once; each config weighs it with its own light colours. The texel's
-direction and the first vertex's 2D choices (continuation, a point on each rect) are stratified
-per texel, each pair in its own order; deeper vertices use plain hashed uniforms. The loops are
+direction and the first vertex's 2D choices (continuation, a point on each rect, the emitter)
+are stratified per texel, each pair in its own order; deeper vertices use plain hashed uniforms. The loops are
 compiled (jaxlm.baker.paths.indirect_texels).
 """
 
@@ -40,7 +43,8 @@ def indirect_chunk(tracer: Tracer, plan: Plan, delta: DeltaLights, sampled: Samp
     "indirect.path" and "indirect.nee", and the path rays that were closest-hit queries (the
     rest look for the sky) as "indirect.path.closest" (for the benchmarks' ceiling).
     """
-    pairs = 1 + len(sampled.rects)
+    emitters = len(delta.kinds) + len(sampled.rects)
+    pairs = 1 + len(sampled.rects) + (emitters > 1)     # continuation, rect points, the choice
 
     def keys(names):
         return np.array([stream_key(plan.seed, name) for name in names], np.uint64)

@@ -272,11 +272,12 @@ def indirect_texels(packet, position, normal, basis, texel, eps_base, eps_per_po
                     path_key, first_keys, order_keys, deep_keys, bounces, albedo, face_normal,
                     kinds, vecs, delta_colors, rects, rect_colors, sky_colors, out):
     """The indirect light of m texels, one round: `bounces`-deep paths with next-event estimation
-    toward every delta and rect emitter (jaxlm.baker.indirect's docstring).
+    toward one delta or rect emitter per vertex (`_next_event`; jaxlm.baker.indirect's docstring).
 
     position, normal (m, 3), basis (m, 3, 3), texel, eps terms, points as in `sampled_texels`;
     path_key: the first directions' stream; first_keys, order_keys (pairs,): the first vertex's
-    streams (pairs = 1 + rects); deep_keys (bounces + 1,): vertex j's stream (j >= 2);
+    streams (pairs = 1 + rects, plus one whose first value chooses the next event's emitter
+    where there are two or more); deep_keys (bounces + 1,): vertex j's stream (j >= 2);
     albedo (F, 3), face_normal (F, 3) float64; kinds, vecs, delta_colors (L, C, 3): the delta
     emitters (jaxlm.baker.kernels.toward_light); rects, rect_colors as in `sampled_texels`;
     sky_colors (C, 3). out (C, m, 3, 3) float64: b_k [config, texel, k, rgb].
@@ -286,7 +287,7 @@ def indirect_texels(packet, position, normal, basis, texel, eps_base, eps_per_po
     n_configs, n_delta, n_rects = out.shape[0], kinds.shape[0], rects.shape[0]
     has_sky = sky_colors.max() > 0.0
     n_paths = m * n_samples
-    dims = 2 + 2 * n_rects
+    dims = 2 * first_keys.shape[0]
     w_b = np.zeros((n_paths, 3))
     radiance = np.zeros((n_paths, n_configs, 3))
     first_u = np.empty((n_paths, dims))
@@ -318,14 +319,18 @@ def indirect_texels(packet, position, normal, basis, texel, eps_base, eps_per_po
             count += 1
     path_rays, closest_rays, nee_rays = 0, 0, 0
     nee = np.zeros((n_paths, n_configs, 3))
-    capacity = n_paths * max(n_delta + n_rects, 1)
-    shadow_origin = np.empty((capacity, 3), np.float32)
-    shadow_direction = np.empty((capacity, 3))
-    shadow_tmax = np.empty(capacity)
-    shadow_path = np.empty(capacity, np.int64)
-    shadow_factor = np.empty(capacity)             # irradiance / π per unit colour
-    shadow_light = np.empty(capacity, np.int64)    # delta emitters first, then the rects
-    blocked = np.empty(max(capacity, n_paths), np.bool_)
+    light_power = _light_power(delta_colors, rect_colors)
+    candidate = np.empty((n_delta + n_rects, 6))    # a vertex's next event toward each emitter
+    chosen = np.empty(n_paths, np.int64)            # the emitter each path's vertex chose, or -1
+    chosen_ray = np.empty((n_paths, 4))             # its unit direction and tmax
+    chosen_factor = np.empty(n_paths)               # irradiance / π per unit colour, over p
+    shadow_origin = np.empty((n_paths, 3), np.float32)
+    shadow_direction = np.empty((n_paths, 3))
+    shadow_tmax = np.empty(n_paths)
+    shadow_path = np.empty(n_paths, np.int64)
+    shadow_factor = np.empty(n_paths)
+    shadow_light = np.empty(n_paths, np.int64)      # delta emitters first, then the rects
+    blocked = np.empty(n_paths, np.bool_)
     tmax_far = np.full(n_paths, FAR)
     for depth in range(1, bounces + 1):
         trace_closest(packet, origin, direction, alive, count, face, t)
@@ -352,32 +357,31 @@ def indirect_texels(packet, position, normal, basis, texel, eps_base, eps_per_po
                 alive[kept] = p
                 kept += 1
         count = kept
+        for a in range(count):                      # one next event per vertex
+            p = alive[a]
+            light, factor = _next_event(p, depth, vertex, first_u, deep_keys, texel, n_samples,
+                                        eps_base, eps_per_position, kinds, vecs, rects,
+                                        light_power, candidate)
+            chosen[p] = light
+            if light >= 0:
+                for k in range(4):
+                    chosen_ray[p, k] = candidate[light, k]
+                chosen_factor[p] = factor
         n_shadow = 0
-        for j in range(n_delta + n_rects):          # next events, emitter by emitter
+        for j in range(n_delta + n_rects):          # their rays emitter by emitter
             for a in range(count):
                 p = alive[a]
+                if chosen[p] != j:
+                    continue
                 x, y, z, nx, ny, nz = (vertex[p, 0], vertex[p, 1], vertex[p, 2], vertex[p, 3],
                                        vertex[p, 4], vertex[p, 5])
-                e = ray_offset(x, y, z, eps_base, eps_per_position)
-                if j < n_delta:
-                    ok, _, _, _, lx, ly, lz, tm, scale, cos_n = shadow_ray(
-                        kinds[j], vecs[j, 0], vecs[j, 1], vecs[j, 2], x, y, z, nx, ny, nz, e)
-                    factor = scale * cos_n / math.pi
-                else:
-                    q = j - n_delta
-                    u0, u1 = _vertex_uniforms(first_u, deep_keys, depth, texel, n_samples, p,
-                                              2 + 2 * q)
-                    ok, lx, ly, lz, tm, geometry, cos_n = rect_sample(rects[q], x, y, z, nx, ny,
-                                                                      nz, u0, u1, e)
-                    factor = geometry * cos_n / math.pi
-                if not ok:
-                    continue
-                _set_origin(shadow_origin, n_shadow, x, y, z, nx, ny, nz, e)
-                shadow_direction[n_shadow, 0] = lx
-                shadow_direction[n_shadow, 1] = ly
-                shadow_direction[n_shadow, 2] = lz
-                shadow_tmax[n_shadow], shadow_path[n_shadow] = tm, p
-                shadow_factor[n_shadow], shadow_light[n_shadow] = factor, j
+                _set_origin(shadow_origin, n_shadow, x, y, z, nx, ny, nz,
+                            ray_offset(x, y, z, eps_base, eps_per_position))
+                shadow_direction[n_shadow, 0] = chosen_ray[p, 0]
+                shadow_direction[n_shadow, 1] = chosen_ray[p, 1]
+                shadow_direction[n_shadow, 2] = chosen_ray[p, 2]
+                shadow_tmax[n_shadow], shadow_path[n_shadow] = chosen_ray[p, 3], p
+                shadow_factor[n_shadow], shadow_light[n_shadow] = chosen_factor[p], j
                 n_shadow += 1
         trace_occluded(packet, shadow_origin, shadow_direction, shadow_tmax, n_shadow, blocked)
         nee_rays += n_shadow
@@ -432,6 +436,67 @@ def _vertex_uniforms(first_u, deep_keys, depth, texel, n_samples, p, dim):
         return first_u[p, dim], first_u[p, dim + 1]
     path_id = texel[p // n_samples] * n_samples + p % n_samples
     return uniform(deep_keys[depth], path_id, dim), uniform(deep_keys[depth], path_id, dim + 1)
+
+
+@numba.njit(nogil=True, cache=True, error_model="numpy")
+def _light_power(delta_colors, rect_colors):
+    """(L + Q,) the emitters' colours (delta (L, C, 3), then rect (Q, C, 3)) as one number
+    each, the mean over RGB summed over the configs: what the next event's choice weighs."""
+    n_delta = delta_colors.shape[0]
+    power = np.zeros(n_delta + rect_colors.shape[0])
+    for j in range(power.shape[0]):
+        colors = delta_colors[j] if j < n_delta else rect_colors[j - n_delta]
+        for ci in range(colors.shape[0]):
+            power[j] += (colors[ci, 0] + colors[ci, 1] + colors[ci, 2]) / 3.0
+    return power
+
+
+@numba.njit(nogil=True, cache=True, error_model="numpy")
+def _next_event(p, depth, vertex, first_u, deep_keys, texel, n_samples, eps_base,
+                eps_per_position, kinds, vecs, rects, light_power, candidate):
+    """Choose path p's next event at its vertex `depth` (vertex (P, 6): x, n): one emitter j
+    (delta first, then rect) with probability p_j proportional to w_j, its unshadowed
+    irradiance per unit colour times light_power[j] (a rect's w_j at its sampled point, which
+    makes p_j depend on the other rects' points: still unbiased, E[f_J / p_J] = Σ_j E[f_j]).
+
+    Returns (j, factor): factor = f_j / p_j, f_j = irradiance / π per unit colour, and
+    candidate[j, :4] = the shadow ray's unit direction and tmax; j = -1 when no emitter lights
+    the vertex. The choice's uniform is drawn only when two or more emitters can: with one, the
+    ray and f_j are those of next events toward every emitter. candidate (L + Q, 6): scratch.
+    """
+    x, y, z, nx, ny, nz = (vertex[p, 0], vertex[p, 1], vertex[p, 2], vertex[p, 3],
+                           vertex[p, 4], vertex[p, 5])
+    e = ray_offset(x, y, z, eps_base, eps_per_position)
+    n_delta, n_lights = kinds.shape[0], kinds.shape[0] + rects.shape[0]
+    total, lit, last = 0.0, 0, -1
+    for j in range(n_lights):
+        if j < n_delta:
+            ok, _, _, _, lx, ly, lz, tm, scale, cos_n = shadow_ray(
+                kinds[j], vecs[j, 0], vecs[j, 1], vecs[j, 2], x, y, z, nx, ny, nz, e)
+            factor = scale * cos_n / math.pi
+        else:
+            q = j - n_delta
+            u0, u1 = _vertex_uniforms(first_u, deep_keys, depth, texel, n_samples, p, 2 + 2 * q)
+            ok, lx, ly, lz, tm, geometry, cos_n = rect_sample(rects[q], x, y, z, nx, ny, nz,
+                                                              u0, u1, e)
+            factor = geometry * cos_n / math.pi
+        w = factor * light_power[j] if ok else 0.0
+        candidate[j, 0], candidate[j, 1], candidate[j, 2], candidate[j, 3] = lx, ly, lz, tm
+        candidate[j, 4], candidate[j, 5] = factor, w
+        if w > 0.0:
+            total += w
+            lit += 1
+            last = j
+    if lit < 2:
+        return last, candidate[last, 4] if lit else 0.0
+    u, _ = _vertex_uniforms(first_u, deep_keys, depth, texel, n_samples, p, 2 + 2 * rects.shape[0])
+    target, running = u * total, 0.0
+    for j in range(n_lights):
+        if candidate[j, 5] > 0.0:
+            running += candidate[j, 5]
+            if target < running:
+                return j, candidate[j, 4] * (total / candidate[j, 5])
+    return last, candidate[last, 4] * (total / candidate[last, 5])   # u · total rounded up
 
 
 @numba.njit(nogil=True, cache=True, error_model="numpy")

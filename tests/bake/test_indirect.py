@@ -1,6 +1,7 @@
 """jaxlm.baker.indirect: one-bounce light from a lit ceiling, escapes, determinism."""
 
 import numpy as np
+import pytest
 
 from jaxlm.baker.lighting import compute_lighting
 from jaxlm.baker.types import BakeSettings, Scene
@@ -21,15 +22,24 @@ def ceiling_scene(albedo, bounces, lights):
                  settings=BakeSettings(bounces=bounces, samples=16, seed=3))
 
 
-def test_one_bounce_off_a_lit_ceiling_matches_analytic():
-    # A sun shining straight up lights the ceiling's underside with E; it reflects ρE/π in
-    # every direction. The texels face up (the sun is behind them: culled, no direct light),
-    # so each b_k is ρE/π · ∫_{n·ω>0} max(0, b_k·ω) dω = ρE/π · π(1 + b_k·n)/2.
+@pytest.mark.parametrize("suns", [[((0, 0, 1), 2.0)], [((0, 0, 1), 1.0), ((0.6, 0, 0.8), 1.25)]],
+                         ids=["one sun", "two suns"])
+def test_one_bounce_off_a_lit_ceiling_matches_analytic(suns):
+    # Suns shining up light the ceiling's underside with E = Σ E_i cos θ_i = 2; it reflects
+    # ρE/π in every direction. The texels face up (the suns are behind them: culled, no direct
+    # light), so each b_k is ρE/π · ∫_{n·ω>0} max(0, b_k·ω) dω = ρE/π · π(1 + b_k·n)/2.
+    # With two suns each vertex traces one next-event ray, toward one sun chosen by its share
+    # of the irradiance there: unshadowed and grey, each choice weighs exactly their sum.
     albedo = np.array([0.5, 0.25, 0.8])
-    light = sun(direction=(0, 0, 1), irradiance=(2.0, 2.0, 2.0))
+    lights = [sun(direction=d, irradiance=(e, e, e)) for d, e in suns]
     samples = grid_samples(6, extent=0.5)
-    lighting = compute_lighting(ceiling_scene(albedo, 1, [light]), samples, progress=False)
-    assert lighting.culled["delta"] == len(samples.position) and "delta" not in lighting.rays
+    lighting = compute_lighting(ceiling_scene(albedo, 1, lights), samples, progress=False)
+    assert lighting.culled["delta"] == len(samples.position) * len(suns)
+    assert "delta" not in lighting.rays
+    # no sky: every path ray is a closest-hit query, every hit (all but a few grazing ones) a
+    # vertex with one next event, whatever the number of suns
+    path, nee = lighting.rays["indirect.path"], lighting.rays["indirect.nee"]
+    assert 0.95 * path < nee <= path
     expected = (albedo * 2.0 / np.pi)[None, :] * (np.pi * (1 + RNM[:, 2]) / 2)[:, None]
     got = basis_values(lighting.texels)
     # the finite ceiling (up to 0.06° below the horizon) misses ~1e-3 of the tilted b_k lobes;
@@ -39,7 +49,7 @@ def test_one_bounce_off_a_lit_ceiling_matches_analytic():
     assert abs(got.mean() / expected.mean() - 1) < 0.01
     assert np.allclose(lighting.texels[:, [CHANNELS.index(f"hq.dom.{c}") for c in "rgb"]], 0)
     # a second bounce finds nothing below the ceiling: same values, more rays
-    two = compute_lighting(ceiling_scene(albedo, 2, [light]), samples, progress=False)
+    two = compute_lighting(ceiling_scene(albedo, 2, lights), samples, progress=False)
     assert np.allclose(basis_values(two.texels), got, rtol=1e-6)
     assert two.rays["indirect.path"] > lighting.rays["indirect.path"]
 

@@ -531,5 +531,5 @@ def warm_up(packet) -> None:
     sampled_texels(packet, position, normal, basis, texel, 1e-3, 1e-6, points, rects, keys[:1],
                    colors, keys[0], colors[0], starts, np.empty((1, 30)))
     indirect_texels(packet, position, normal, basis, texel, 1e-3, 1e-6, points, keys[0],
-                    keys[:2], keys[:2], keys, 2, np.ones((1, 3)), normal, np.zeros(1, np.int64),
+                    keys, keys, keys, 2, np.ones((1, 3)), normal, np.zeros(1, np.int64),
                     normal, colors, rects, colors, colors[0], np.empty((2, 1, 3, 3)))

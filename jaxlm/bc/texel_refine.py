@@ -21,7 +21,11 @@ linear mean). The sum over the ten maps separates per map (direction maps stay B
 2. `refine` continues from encoded blocks with `steps` of optax Adam on the same weighted
    loss (straight-through estimators for the index choice and the quantization, as the
    encoder's own refinement), then exact ±1 endpoint polish. Every candidate is scored with
-   the exact decode and each block keeps its best, so no step makes the output worse.
+   the exact decode and each block keeps its best, so no step makes the output worse;
+3. `encode_read` also encodes the targets with every BC6H mode (jaxlm.bc.encoding's
+   `ALL_MODES_PRESET`, unweighted: two-region modes hold the chart edges and shadow edges that
+   one mode-11 line cannot), and each block keeps whichever of the two has the lower
+   weighted error, scored with the exact decode.
 
 Jitted in fixed-size chunks (one compilation per run). Deterministic. `jaxlm optimize` runs
 `encode_read` with refinement off (DEFAULT_STEPS: its gain is small for its time, measured).
@@ -37,7 +41,7 @@ import jax.numpy as jnp
 import numpy as np
 from tqdm import tqdm
 
-from jaxlm.bc import bc6h, decode_texture, encode_texture, image_to_blocks
+from jaxlm.bc import bc6h, blocks_to_image, encode_texture, encoding, image_to_blocks
 from jaxlm.contracts.arrays import fill_index
 from jaxlm.contracts.dds import BC6H_UF16, EncodedTexture
 from jaxlm.contracts.errors import JaxlmError
@@ -55,6 +59,8 @@ CHUNK = 16384
 # a straight chart edge 1/8 of the weight an interior texel gets, integrated over the chart
 # (the tent's ∫ over the half texel beyond the edge); benchmarks/refine.py --padding-weight.
 PADDING_WEIGHT = 0.125
+# The all-mode candidate of `encode_read` (jaxlm.bc.encoding.PRESETS); None: mode 11 alone.
+ALL_MODES_PRESET = "default"
 
 
 @dataclass
@@ -137,20 +143,45 @@ def pixel_targets(values: np.ndarray, reads: Reads, unread: np.ndarray) -> np.nd
 
 def encode_read(image: np.ndarray, values: np.ndarray, reads: Reads, weights: np.ndarray | None = None,
                 *, steps: int = DEFAULT_STEPS, polish_rounds: int = DEFAULT_POLISH_ROUNDS,
-                progress: bool = False) -> EncodedTexture:
+                all_modes: str | None = ALL_MODES_PRESET, progress: bool = False) -> EncodedTexture:
     """One lighting map of a packed atlas encoded for its reads and refined.
 
     image float32 (H', W', 3): the packed map as laid out (its value stays where no read
     lands); values float (K, 3): the baked value of every read; weights: `read_weights`
-    (computed when None); steps, polish_rounds: `refine`'s (both 0: no refinement). Returns
-    the BC6H UF16 EncodedTexture.
+    (computed when None); steps, polish_rounds: `refine`'s (both 0: no refinement);
+    all_modes: the preset of the all-mode candidate (module doc, 3), None for mode 11 alone.
+    Returns the BC6H UF16 EncodedTexture.
     """
     weights = read_weights(reads) if weights is None else weights
     target = pixel_targets(values, reads, image)
     encoded = encode_texture(target, "lighting", weights=texel_blocks(weights), progress=progress)
     if steps or polish_rounds:
         encoded = refine(encoded, target, weights, steps=steps, polish_rounds=polish_rounds, progress=progress)
+    if all_modes is not None:
+        other = encoding.encode_blocks(image_to_blocks(target), all_modes, progress=progress)
+        encoded = _blockwise_best(encoded, other, target, weights)
     return encoded
+
+
+def block_losses(data: np.ndarray, target: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """`weighted_loss` per block, float64 (B,): data BC6H UF16 uint8 (B·16,) or (B, 16) of a
+    map, target float32 (H', W', 3), weights (H', W')."""
+    h, w = weights.shape
+    decoded = blocks_to_image(bc6h.decode(np.asarray(data).reshape(-1)).astype(np.float32), h, w)
+    diff = log_value(decoded) - log_value(target)
+    per_pixel = np.asarray(weights, np.float64) * np.sum(diff * diff, axis=2)
+    return image_to_blocks(per_pixel[..., None])[..., 0].sum(axis=1)
+
+
+def _blockwise_best(encoded: EncodedTexture, other: np.ndarray, target: np.ndarray,
+                    weights: np.ndarray) -> EncodedTexture:
+    """encoded with each block replaced by other's (uint8 (B, 16), the same map's blocks)
+    where that has the lower `block_losses`; ties keep encoded's."""
+    mine = encoded.data.reshape(-1, 16)
+    better = block_losses(other, target, weights) < block_losses(mine, target, weights)
+    data = np.where(better[:, None], other, mine).reshape(-1)
+    return EncodedTexture(data, encoded.dxgi_format, encoded.width, encoded.height, encoded.kind,
+                          encoded.scale, encoded.offset, dict(encoded.stats))
 
 
 def texel_blocks(weights: np.ndarray) -> np.ndarray:
@@ -161,8 +192,7 @@ def texel_blocks(weights: np.ndarray) -> np.ndarray:
 def weighted_loss(encoded: EncodedTexture, target: np.ndarray, weights: np.ndarray) -> float:
     """Σ_pixels weights · Σ_c (m(decoded) − m(target))², float64: the refinement's objective
     (module doc, less its constant) for an encoded map, target (H', W', 3), weights (H', W')."""
-    diff = log_value(decode_texture(encoded)) - log_value(target)
-    return float(np.sum(np.asarray(weights, np.float64)[..., None] * diff * diff))
+    return float(block_losses(encoded.data, target, weights).sum())
 
 
 def refine(encoded: EncodedTexture, target: np.ndarray, weights: np.ndarray, *, steps: int = DEFAULT_STEPS,

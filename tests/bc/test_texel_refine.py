@@ -77,10 +77,39 @@ def test_weighted_loss_is_the_per_read_error():
 
 
 def block_losses(encoded, target, weights):
-    """The weighted loss of each 4x4 block, float64 (B,)."""
+    """The weighted loss of each 4x4 block, float64 (B,), from the decoded texture."""
     diff = texel_refine.log_value(decode_texture(encoded)) - texel_refine.log_value(target)
     per_pixel = np.asarray(weights, np.float64) * (diff * diff).sum(axis=2)
     return image_to_blocks(per_pixel[..., None])[..., 0].sum(axis=1)
+
+
+def test_block_losses_sum_to_the_weighted_loss():
+    reads, values, image = random_layout(seed=3)
+    weights = texel_refine.read_weights(reads)
+    target = texel_refine.pixel_targets(values, reads, image)
+    encoded = encode_texture(target, "lighting", iterations=1, polish_rounds=0, refine_steps=0)
+    per_block = texel_refine.block_losses(encoded.data, target, weights)
+    np.testing.assert_allclose(per_block, block_losses(encoded, target, weights), rtol=1e-12)
+    assert texel_refine.weighted_loss(encoded, target, weights) == pytest.approx(per_block.sum(), rel=1e-12)
+
+
+def test_all_modes_keep_each_blocks_better_encoding():
+    """With shadow edges inside blocks (two-region modes hold them; mode 11 cannot), the
+    all-mode candidate wins many blocks; no block is worse than mode 11 alone."""
+    reads, values, image = random_layout(seed=4)
+    edge = np.zeros((32, 32, 1), np.float32) + 1.0
+    edge[:, 1::4] = edge[:, 2::4] = 0.05                  # a dark band through every block
+    image = image * edge
+    values = values * edge.reshape(-1, 1)[reads.pixel]
+    weights = texel_refine.read_weights(reads)
+    target = texel_refine.pixel_targets(values, reads, image)
+    alone = texel_refine.encode_read(image, values, reads, all_modes=None)
+    both = texel_refine.encode_read(image, values, reads)
+    before, after = block_losses(alone, target, weights), block_losses(both, target, weights)
+    assert np.all(after <= before)
+    assert after.sum() < 0.8 * before.sum()   # 0.73 measured
+    modes = bc6h.layout.block_modes(bc6h.layout.block_bits(both.data.reshape(-1, 16)))
+    assert np.any(modes != 11) and np.any(after < before)
 
 
 def test_refine_never_makes_a_block_worse_and_helps():

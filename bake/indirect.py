@@ -4,18 +4,22 @@ Per texel, `samples` paths leave along the mixture of cosine lobes about b_k (th
 sampling, bounded weights max(0, b_k·ω)/pdf, self-normalised to their exact integrals).
 At each of the `bounces` path vertices x_j (two-sided diffuse, albedo ρ of the hit face,
 scene.albedo), with the path throughput T = Π ρ:
-- next-event estimation, one shadow ray toward one delta or rect emitter, chosen with
-  probability p proportional to its unshadowed irradiance at x_j times its colour (mean RGB
-  summed over the configs): T · colour · (irradiance at x_j per unit colour) / (π p). Where the
-  emitters are not shadowed and share a colour, that is their sum exactly; it traces one ray
-  per vertex where next events toward every emitter traced one per emitter lighting x_j;
+- next-event estimation toward one delta or rect emitter per config, chosen with probability
+  p_c proportional to its unshadowed irradiance at x_j times its colour in that config (mean
+  RGB): T · colour · (irradiance at x_j per unit colour) / (π p_c). Where the emitters are not
+  shadowed and share a colour, that is their sum exactly. Both configs invert their own
+  distribution with one uniform, so they choose the same emitter (one shadow ray) unless their
+  lights differ there: one or two rays per vertex where next events toward every emitter traced
+  one per emitter lighting x_j (a config's own choice keeps its noise: with one choice for both,
+  an lq-only light drawn left hq without light, and hq's error against Mitsuba on the Cornell
+  box grew from 1.2-1.6% to 2.2-3.2%);
 - a cosine-weighted continuation ray about the hit normal; if it escapes, the sky adds T · L_sky
   (the sky's light at x_j); if it hits and j < bounces, the hit is the next vertex.
 The ray leaving the texel itself contributes nothing when it escapes: that is direct sky.
 Path geometry is traced once; each config weighs it with its own light colours. The texel's
 direction and the first vertex's 2D choices (continuation, a point on each rect, the emitter)
-are stratified per texel, each pair in its own order; deeper vertices use plain hashed uniforms. The loops are
-compiled (jaxlm.baker.paths.indirect_texels).
+are stratified per texel, each pair in its own order; deeper vertices use plain hashed
+uniforms. The loops are compiled (jaxlm.baker.paths.indirect_texels).
 """
 
 from __future__ import annotations

@@ -272,7 +272,8 @@ def indirect_texels(packet, position, normal, basis, texel, eps_base, eps_per_po
                     path_key, first_keys, order_keys, deep_keys, bounces, albedo, face_normal,
                     kinds, vecs, delta_colors, rects, rect_colors, sky_colors, out):
     """The indirect light of m texels, one round: `bounces`-deep paths with next-event estimation
-    toward one delta or rect emitter per vertex (`_next_event`; jaxlm.baker.indirect's docstring).
+    toward one delta or rect emitter per vertex and config (`_next_event`; jaxlm.baker.indirect's
+    docstring).
 
     position, normal (m, 3), basis (m, 3, 3), texel, eps terms, points as in `sampled_texels`;
     path_key: the first directions' stream; first_keys, order_keys (pairs,): the first vertex's
@@ -320,17 +321,19 @@ def indirect_texels(packet, position, normal, basis, texel, eps_base, eps_per_po
     path_rays, closest_rays, nee_rays = 0, 0, 0
     nee = np.zeros((n_paths, n_configs, 3))
     light_power = _light_power(delta_colors, rect_colors)
-    candidate = np.empty((n_delta + n_rects, 6))    # a vertex's next event toward each emitter
-    chosen = np.empty(n_paths, np.int64)            # the emitter each path's vertex chose, or -1
-    chosen_ray = np.empty((n_paths, 4))             # its unit direction and tmax
-    chosen_factor = np.empty(n_paths)               # irradiance / π per unit colour, over p
-    shadow_origin = np.empty((n_paths, 3), np.float32)
-    shadow_direction = np.empty((n_paths, 3))
-    shadow_tmax = np.empty(n_paths)
-    shadow_path = np.empty(n_paths, np.int64)
-    shadow_factor = np.empty(n_paths)
-    shadow_light = np.empty(n_paths, np.int64)      # delta emitters first, then the rects
-    blocked = np.empty(n_paths, np.bool_)
+    candidate = np.empty((n_delta + n_rects, 5))    # a vertex's next event toward each emitter
+    chosen = np.empty((n_paths, n_configs), np.int64)   # the emitter each config chose, or -1
+    chosen_factor = np.empty((n_paths, n_configs))  # irradiance / π per unit colour, over p
+    chosen_ray = np.empty((n_paths, n_configs, 4))  # its unit direction and tmax
+    totals = np.empty(n_configs)                    # _next_event's scratch
+    capacity = n_paths * n_configs
+    shadow_origin = np.empty((capacity, 3), np.float32)
+    shadow_direction = np.empty((capacity, 3))
+    shadow_tmax = np.empty(capacity)
+    shadow_path = np.empty(capacity, np.int64)
+    shadow_factor = np.empty((capacity, n_configs))  # per config: 0 where it chose another
+    shadow_light = np.empty(capacity, np.int64)     # delta emitters first, then the rects
+    blocked = np.empty(capacity, np.bool_)
     tmax_far = np.full(n_paths, FAR)
     for depth in range(1, bounces + 1):
         trace_closest(packet, origin, direction, alive, count, face, t)
@@ -357,31 +360,37 @@ def indirect_texels(packet, position, normal, basis, texel, eps_base, eps_per_po
                 alive[kept] = p
                 kept += 1
         count = kept
-        for a in range(count):                      # one next event per vertex
+        for a in range(count):                      # one next event per vertex and config
             p = alive[a]
-            light, factor = _next_event(p, depth, vertex, first_u, deep_keys, texel, n_samples,
-                                        eps_base, eps_per_position, kinds, vecs, rects,
-                                        light_power, candidate)
-            chosen[p] = light
-            if light >= 0:
-                for k in range(4):
-                    chosen_ray[p, k] = candidate[light, k]
-                chosen_factor[p] = factor
+            _next_event(p, depth, vertex, first_u, deep_keys, texel, n_samples, eps_base,
+                        eps_per_position, kinds, vecs, rects, light_power, candidate, totals,
+                        chosen[p], chosen_factor[p])
+            for ci in range(n_configs):
+                if chosen[p, ci] >= 0:
+                    for k in range(4):
+                        chosen_ray[p, ci, k] = candidate[chosen[p, ci], k]
         n_shadow = 0
-        for j in range(n_delta + n_rects):          # their rays emitter by emitter
-            for a in range(count):
+        for j in range(n_delta + n_rects):          # their rays emitter by emitter, one for
+            for a in range(count):                  # the configs that chose the same
                 p = alive[a]
-                if chosen[p] != j:
+                first = -1
+                for ci in range(n_configs - 1, -1, -1):
+                    if chosen[p, ci] == j:
+                        first = ci
+                if first < 0:
                     continue
+                for ci in range(n_configs):
+                    chosen_j = chosen[p, ci] == j
+                    shadow_factor[n_shadow, ci] = chosen_factor[p, ci] if chosen_j else 0.0
                 x, y, z, nx, ny, nz = (vertex[p, 0], vertex[p, 1], vertex[p, 2], vertex[p, 3],
                                        vertex[p, 4], vertex[p, 5])
                 _set_origin(shadow_origin, n_shadow, x, y, z, nx, ny, nz,
                             ray_offset(x, y, z, eps_base, eps_per_position))
-                shadow_direction[n_shadow, 0] = chosen_ray[p, 0]
-                shadow_direction[n_shadow, 1] = chosen_ray[p, 1]
-                shadow_direction[n_shadow, 2] = chosen_ray[p, 2]
-                shadow_tmax[n_shadow], shadow_path[n_shadow] = chosen_ray[p, 3], p
-                shadow_factor[n_shadow], shadow_light[n_shadow] = chosen_factor[p], j
+                shadow_direction[n_shadow, 0] = chosen_ray[p, first, 0]
+                shadow_direction[n_shadow, 1] = chosen_ray[p, first, 1]
+                shadow_direction[n_shadow, 2] = chosen_ray[p, first, 2]
+                shadow_tmax[n_shadow], shadow_path[n_shadow] = chosen_ray[p, first, 3], p
+                shadow_light[n_shadow] = j
                 n_shadow += 1
         trace_occluded(packet, shadow_origin, shadow_direction, shadow_tmax, n_shadow, blocked)
         nee_rays += n_shadow
@@ -394,7 +403,7 @@ def indirect_texels(packet, position, normal, basis, texel, eps_base, eps_per_po
             colors = delta_colors[j] if j < n_delta else rect_colors[j - n_delta]
             for ci in range(n_configs):
                 for rgb in range(3):
-                    nee[p, ci, rgb] += shadow_factor[r] * colors[ci, rgb]
+                    nee[p, ci, rgb] += shadow_factor[r, ci] * colors[ci, rgb]
         for a in range(count):                      # continue the paths, cosine about n
             p = alive[a]
             for ci in range(n_configs):
@@ -440,35 +449,41 @@ def _vertex_uniforms(first_u, deep_keys, depth, texel, n_samples, p, dim):
 
 @numba.njit(nogil=True, cache=True, error_model="numpy")
 def _light_power(delta_colors, rect_colors):
-    """(L + Q,) the emitters' colours (delta (L, C, 3), then rect (Q, C, 3)) as one number
-    each, the mean over RGB summed over the configs: what the next event's choice weighs."""
-    n_delta = delta_colors.shape[0]
-    power = np.zeros(n_delta + rect_colors.shape[0])
+    """(L + Q, C) the emitters' colours (delta (L, C, 3), then rect (Q, C, 3)) as one number
+    per config, their mean over RGB: what the next event's choice weighs."""
+    n_delta, n_configs = delta_colors.shape[0], delta_colors.shape[1]
+    power = np.empty((n_delta + rect_colors.shape[0], n_configs))
     for j in range(power.shape[0]):
         colors = delta_colors[j] if j < n_delta else rect_colors[j - n_delta]
-        for ci in range(colors.shape[0]):
-            power[j] += (colors[ci, 0] + colors[ci, 1] + colors[ci, 2]) / 3.0
+        for ci in range(n_configs):
+            power[j, ci] = (colors[ci, 0] + colors[ci, 1] + colors[ci, 2]) / 3.0
     return power
 
 
 @numba.njit(nogil=True, cache=True, error_model="numpy")
 def _next_event(p, depth, vertex, first_u, deep_keys, texel, n_samples, eps_base,
-                eps_per_position, kinds, vecs, rects, light_power, candidate):
-    """Choose path p's next event at its vertex `depth` (vertex (P, 6): x, n): one emitter j
-    (delta first, then rect) with probability p_j proportional to w_j, its unshadowed
-    irradiance per unit colour times light_power[j] (a rect's w_j at its sampled point, which
-    makes p_j depend on the other rects' points: still unbiased, E[f_J / p_J] = Σ_j E[f_j]).
+                eps_per_position, kinds, vecs, rects, light_power, candidate, totals, chosen,
+                factors):
+    """Choose path p's next events at its vertex `depth` (vertex (P, 6): x, n): per config c
+    one emitter j (delta first, then rect) with probability p_c(j) proportional to w_cj, its
+    unshadowed irradiance per unit colour f_j times light_power[j, c] (a rect's f_j at its
+    sampled point, which makes p_c depend on the other rects' points: still unbiased,
+    E[f_J / p_c(J)] = Σ_j E[f_j]). Every config inverts its own distribution with the same
+    uniform, so configs whose emitters weigh alike choose the same one (one ray).
 
-    Returns (j, factor): factor = f_j / p_j, f_j = irradiance / π per unit colour, and
-    candidate[j, :4] = the shadow ray's unit direction and tmax; j = -1 when no emitter lights
-    the vertex. The choice's uniform is drawn only when two or more emitters can: with one, the
-    ray and f_j are those of next events toward every emitter. candidate (L + Q, 6): scratch.
+    Writes chosen (C,) int64: j, or -1 where no emitter lights the vertex in that config;
+    factors (C,): f_j / p_c(j); candidate[j, :4]: the shadow ray's unit direction and tmax.
+    The uniform is drawn only where a config has two or more emitters to choose from: with
+    one, the ray and f_j are those of next events toward every emitter. candidate (L + Q, 5),
+    totals (C,): scratch.
     """
     x, y, z, nx, ny, nz = (vertex[p, 0], vertex[p, 1], vertex[p, 2], vertex[p, 3],
                            vertex[p, 4], vertex[p, 5])
     e = ray_offset(x, y, z, eps_base, eps_per_position)
-    n_delta, n_lights = kinds.shape[0], kinds.shape[0] + rects.shape[0]
-    total, lit, last = 0.0, 0, -1
+    n_delta, n_lights, n_configs = kinds.shape[0], kinds.shape[0] + rects.shape[0], totals.shape[0]
+    totals[:] = 0.0
+    chosen[:] = -1
+    many = False                                    # does some config have a choice to make?
     for j in range(n_lights):
         if j < n_delta:
             ok, _, _, _, lx, ly, lz, tm, scale, cos_n = shadow_ray(
@@ -480,23 +495,27 @@ def _next_event(p, depth, vertex, first_u, deep_keys, texel, n_samples, eps_base
             ok, lx, ly, lz, tm, geometry, cos_n = rect_sample(rects[q], x, y, z, nx, ny, nz,
                                                               u0, u1, e)
             factor = geometry * cos_n / math.pi
-        w = factor * light_power[j] if ok else 0.0
         candidate[j, 0], candidate[j, 1], candidate[j, 2], candidate[j, 3] = lx, ly, lz, tm
-        candidate[j, 4], candidate[j, 5] = factor, w
-        if w > 0.0:
-            total += w
-            lit += 1
-            last = j
-    if lit < 2:
-        return last, candidate[last, 4] if lit else 0.0
+        candidate[j, 4] = factor if ok else 0.0
+        for ci in range(n_configs):
+            w = candidate[j, 4] * light_power[j, ci]
+            if w > 0.0:
+                totals[ci] += w
+                many = many or chosen[ci] >= 0
+                chosen[ci] = j                      # the last lit emitter, for now
+                factors[ci] = candidate[j, 4]
+    if not many:
+        return
     u, _ = _vertex_uniforms(first_u, deep_keys, depth, texel, n_samples, p, 2 + 2 * rects.shape[0])
-    target, running = u * total, 0.0
-    for j in range(n_lights):
-        if candidate[j, 5] > 0.0:
-            running += candidate[j, 5]
-            if target < running:
-                return j, candidate[j, 4] * (total / candidate[j, 5])
-    return last, candidate[last, 4] * (total / candidate[last, 5])   # u · total rounded up
+    for ci in range(n_configs):
+        last, target, running = chosen[ci], u * totals[ci], 0.0
+        for j in range(last + 1):                   # where u · total rounds up, the last one
+            w = candidate[j, 4] * light_power[j, ci]
+            if w > 0.0:
+                running += w
+                if target < running or j == last:
+                    chosen[ci], factors[ci] = j, candidate[j, 4] * (totals[ci] / w)
+                    break
 
 
 @numba.njit(nogil=True, cache=True, error_model="numpy")

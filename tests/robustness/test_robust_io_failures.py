@@ -51,7 +51,8 @@ def test_two_optimize_runs_into_one_out(capsys, work, cornell):
     cornell.copy_baked(work / "baked.npz")
     cornell.copy_out(work / "out")
     write_user_files(work / "out")
-    procs = [start(["optimize", "baked.npz", "-o", "out", "-q", "--seed", str(seed)], work) for seed in (0, 1)]
+    procs = [start(["optimize", "baked.npz", "-o", "out", "-q", "--layout", "blocks", "--seed", str(seed)], work)
+             for seed in (0, 1)]   # one layout: the race, not the choice, is tested
     results = [finish(p) for p in procs]
     check_writers(results, "optimize")
     res = run_cli(capsys, "verify", "baked.npz", "out")
@@ -65,7 +66,8 @@ def test_two_optimize_runs_into_one_out(capsys, work, cornell):
 def test_three_optimize_runs_into_a_new_out(capsys, work, cornell):
     """No OUT yet: the writers race to create it (rename onto a folder another just made)."""
     cornell.copy_baked(work / "baked.npz")
-    procs = [start(["optimize", "baked.npz", "-o", "new/out", "-q", "--seed", str(seed)], work) for seed in (0, 1, 2)]
+    procs = [start(["optimize", "baked.npz", "-o", "new/out", "-q", "--layout", "blocks", "--seed", str(seed)], work)
+             for seed in (0, 1, 2)]
     results = [finish(p) for p in procs]
     check_writers(results, "optimize")
     res = run_cli(capsys, "verify", "baked.npz", "new/out")

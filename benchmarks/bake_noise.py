@@ -113,10 +113,11 @@ def goals(rows: list[dict], ref_samples: int) -> None:
                 print(f"  {name}: merge at 64 spp denoised {100 * at64['merge']:.1f}% = "
                       f"{100 * share:.0f}% of {ref_samples} spp {'denoised' if dn else 'raw'} "
                       f"{100 * ref['merge']:.1f}% (goal >= 80%: {'met' if share >= 0.8 else 'NOT met'})")
-        shares = [r["denoise_s"] / r["bake_s"] for r in mine if r["denoise"] and r["bake_s"] > 0]
+        shares = {r["spp"]: r["denoise_s"] / r["bake_s"] for r in mine if r["denoise"] and r["bake_s"] > 0}
         if shares:
-            print(f"  {name}: denoising takes up to {100 * max(shares):.0f}% of the bake time "
-                  f"(goal <= 30%: {'met' if max(shares) <= 0.3 else 'NOT met'})")
+            each = ", ".join(f"{spp} spp {100 * share:.0f}%" for spp, share in shares.items())
+            print(f"  {name}: denoising takes up to {100 * max(shares.values()):.0f}% of the bake time "
+                  f"({each}; goal <= 30%: {'met' if max(shares.values()) <= 0.3 else 'NOT met'})")
         biases = [r["bias"] for r in mine if r["denoise"] and r["bias"] is not None]
         if biases:
             worst = max(abs(b - 1) for b in biases)

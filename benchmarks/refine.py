@@ -6,9 +6,11 @@ For one bake and layout (the merge and blocks stages run once), every row encode
 lighting maps of the same packed atlas:
 - "before": jaxlm.bc.encode_texture on the packed linear means, every pixel weighted 1 (the
   encode loop of `jaxlm optimize` before jaxlm.bc.texel_refine);
-- "reads": texel_refine.encode_read with steps 0 and no polish (the weighted encoder only);
-- "refine K": texel_refine.refine from the "reads" blocks, K Adam steps then POLISH rounds of
-  the exact polish (K = 0: the polish alone).
+- "reads, mode 11": texel_refine.encode_read with steps 0, no polish and all_modes None (the
+  weighted mode-11 encoder only);
+- "reads + all modes": texel_refine.encode_read with its all-mode candidate per block;
+- "refine K": texel_refine.refine from the "reads, mode 11" blocks, K Adam steps then POLISH
+  rounds of the exact polish (K = 0: the polish alone), without the all-mode candidate.
 The row `jaxlm optimize` runs (texel_refine's defaults) is marked *.
 Per row: seconds (the eight maps: encode, or encode + refine; after a warm-up that compiles), the weighted loss Σ w·(m(d) − ȳ)²
 summed over the maps, each map's texel RMSLE as report.json measures it (every texel against
@@ -70,7 +72,7 @@ def row(name: str, seconds: float, baked, packing, encoded: dict, loss: float, r
          "worst_vs_mean": max(rmsle.values()) / mean}
     if render is not None:
         r["render_dlog2"], r["render_off2"] = render(encoded)
-    print(f"{name:>12}  {seconds:7.2f} s  loss {loss:10.4f}  mean RMSLE {mean:.5f}  worst/mean "
+    print(f"{name:>18}  {seconds:7.2f} s  loss {loss:10.4f}  mean RMSLE {mean:.5f}  worst/mean "
           f"{r['worst_vs_mean']:.2f}" + (f"  render {r['render_dlog2']:.5f}" if render else ""), flush=True)
     return r
 
@@ -115,14 +117,18 @@ def run(baked: Baked, layout: str, eps: float, steps, render=None, padding_weigh
     rows = []
     if render is not None:
         floor = render(None)
-        print(f"{'float bake':>12}  render {floor[0]:.5f} (uncompressed: the floor)", flush=True)
+        print(f"{'float bake':>18}  render {floor[0]:.5f} (uncompressed: the floor)", flush=True)
         rows.append({"row": "float bake", "render_dlog2": floor[0], "render_off2": floor[1]})
     before, seconds = timed_maps(lambda t: bc.encode_texture(images[t]))
     rows.append(row("before", seconds, baked, packing, before, loss(before), render))
-    fitted, encode_seconds = timed_maps(lambda t: bc.encode_texture(targets[t],
-                                                                    weights=texel_refine.texel_blocks(weights)))
+    values = {t: baked.texels[:, texture_columns(t)][reads.rows] for t in LIGHTING}
+    fitted, encode_seconds = timed_maps(lambda t: texel_refine.encode_read(images[t], values[t], reads, weights,
+                                                                           steps=0, polish_rounds=0, all_modes=None))
+    rows.append(row("reads, mode 11", encode_seconds, baked, packing, fitted, loss(fitted), render))
     default = (texel_refine.DEFAULT_STEPS, texel_refine.DEFAULT_POLISH_ROUNDS)
-    rows.append(row("reads" + "*" * (default == (0, 0)), encode_seconds, baked, packing, fitted, loss(fitted), render))
+    both, seconds = timed_maps(lambda t: texel_refine.encode_read(images[t], values[t], reads, weights,
+                                                                  steps=0, polish_rounds=0))
+    rows.append(row("reads + all modes" + "*" * (default == (0, 0)), seconds, baked, packing, both, loss(both), render))
     for k in steps:
         refined, seconds = timed_maps(lambda t: texel_refine.refine(fitted[t], targets[t], weights, steps=k,
                                                                      polish_rounds=POLISH))

@@ -17,6 +17,8 @@ output is one of them), so scoring costs no log2. Errors are summed in float64.
 
 from __future__ import annotations
 
+from collections import namedtuple
+
 import numba
 import numpy as np
 from tqdm import tqdm
@@ -50,15 +52,25 @@ for _n in range(1, 15):
 # region; two regions, the anchors limited to the first half, per partition); no delta limit.
 _ONE_SUBSET = np.zeros(16, np.int64)
 _ALL16 = np.full(16, 16, np.int64)
-_ALL8 = np.full(16, 8, np.int64)
 _ANCHOR_LIMIT = np.full((32, 16), 8, np.int64)
 _ANCHOR_LIMIT[:, 0] = 4
 _ANCHOR_LIMIT[np.arange(32), layout.ANCHOR2] = 4
+_SUBSET_LIMIT = np.stack([8 * (layout.PARTITIONS == s) for s in (0, 1)], 1).astype(np.int64)
 _NO_LIMIT = np.full(3, -1, np.int64)
 # The spacing of half values of each exponent field (2^(e-25), subnormals as e = 1), and ln 2.
 _HALF_STEP = np.exp2(np.maximum(np.arange(32), 1) - 25.0)
 _LN2 = float(np.log(2.0))
-_NEIGHBOURS = np.array([(a, b) for a in (-1, 0, 1) for b in (-1, 0, 1)], np.int64)
+# The quantization step of each endpoint precision on the 16-bit interpolation scale.
+_STEP = 2.0 ** (16 - np.arange(17))
+# The search options of one call (encode_scored builds it with fixed types; see `encode`).
+Search = namedtuple("Search", "fractions iterations polish keep11 delta_modes delta_rounds "
+                    "delta_slack delta_budget partitions two_modes mode_budget "
+                    "two_region_slack skip_below fit_iterations")
+# Per-thread work arrays of the block search (see _scratch), so that no block allocates.
+Scratch = namedtuple("Scratch", "pal cont trial trial_index polish_u polish_err polish_used "
+                     "polish_count polish_mean axis "
+                     "q11 e11 qd index2 estimates order moments sums ends2 q2 words "
+                     "targets ends index")
 
 
 def metric_table(metric: str) -> np.ndarray:
@@ -125,7 +137,7 @@ def _decoded_metric(v, signed, table):
 @numba.njit(cache=True)
 def _quantize(e, signed, bits):
     """Continuous endpoint on the interpolation scale → nearest `bits`-bit endpoint."""
-    step = 2.0 ** (16 - bits)
+    step = _STEP[bits]
     offset = 0.0 if bits >= 16 else step / 2
     if not signed and e < 0:
         e = 0.0
@@ -148,7 +160,8 @@ def _palette(q0, q1, signed, bits, weights, table, out):
 @numba.njit(cache=True)
 def _pick(pal0, pal1, subset, limit, target, index):
     """Each texel's best entry of its subset's palette (pal0/pal1 float64 (K,3)), among the
-    first limit[t] entries: writes index int64 (16,), returns the block's squared error."""
+    first limit[t] entries: writes index int64 (16,), returns the block's squared error
+    (a texel with limit 0 is skipped: index 0, error inf)."""
     total = 0.0
     for t in range(16):
         pal = pal1 if subset[t] else pal0
@@ -257,60 +270,90 @@ def _quantize_pair(e0, e1, signed, bits, limit, q0, q1):
 
 
 @numba.njit(cache=True)
-def _polish(q0, q1, bits, index, limit, target, signed, table):
+def _polish(q0, q1, bits, index, limit, target, signed, table, s):
     """Exact search over each channel's endpoint pairs within ±1, indices fixed (the error
-    separates per channel); q0, q1 int64 (3,) updated in place. limit as _quantize_pair."""
+    separates per channel); q0, q1 int64 (3,) updated in place. limit as _quantize_pair.
+
+    The texels that share an index share its decoded value p, so a candidate's error is
+    Σ_k n_k (p_k − mean_k)² plus the texels' spread about their index's mean, the same for
+    every candidate: each candidate costs one decode per index in use, not per texel.
+    s: Scratch (polish_u, polish_err, polish_used, polish_count, polish_mean)."""
     top = _qmax(signed, bits)
     bottom = -top if signed else 0
+    u, err, used, count, mean = (s.polish_u, s.polish_err, s.polish_used, s.polish_count,
+                                 s.polish_mean)
+    count[:] = 0.0
+    mean[:] = 0.0
+    for t in range(16):
+        count[index[t]] += 1.0
+        for c in range(3):
+            mean[index[t], c] += target[t, c]
+    n_used = 0
+    for k in range(16):
+        if count[k] > 0:
+            used[n_used] = k
+            n_used += 1
+            for c in range(3):
+                mean[k, c] /= count[k]
     for c in range(3):
+        for i in range(3):
+            u[0, i] = _unquantize(min(max(q0[c] + i - 1, bottom), top), signed, bits)
+            u[1, i] = _unquantize(min(max(q1[c] + i - 1, bottom), top), signed, bits)
+        err[:] = 0.0
+        for g in range(n_used):
+            k = used[g]
+            w = _W4[k]
+            n, mu = count[k], mean[k, c]
+            for i in range(3):
+                a = u[0, i] * (64 - w) + 32
+                for j in range(3):
+                    d = _decoded_metric((a + u[1, j] * w) >> 6, signed, table) - mu
+                    err[3 * i + j] += n * d * d
         best, b0, b1 = np.inf, q0[c], q1[c]
         for n in range(9):
-            c0 = min(max(q0[c] + _NEIGHBOURS[n, 0], bottom), top)
-            c1 = min(max(q1[c] + _NEIGHBOURS[n, 1], bottom), top)
+            c0 = min(max(q0[c] + n // 3 - 1, bottom), top)
+            c1 = min(max(q1[c] + n % 3 - 1, bottom), top)
             if limit[0] >= 0 and abs(c1 - c0) > limit[c]:
                 continue
-            u0, u1 = _unquantize(c0, signed, bits), _unquantize(c1, signed, bits)
-            err = 0.0
-            for t in range(16):
-                w = _W4[index[t]]
-                d = _decoded_metric((u0 * (64 - w) + u1 * w + 32) >> 6, signed, table) - target[t, c]
-                err += d * d
-            if err < best:
-                best, b0, b1 = err, c0, c1
+            if err[n] < best:
+                best, b0, b1 = err[n], c0, c1
         q0[c], q1[c] = b0, b1
 
 
 @numba.njit(cache=True)
 def _fit_one_region(mode, e0, e1, start, rounds, polish, target, interp, tangent, signed,
-                    table, q0, q1, index):
+                    table, q0, q1, index, s):
     """Mode `mode` (11-14) from continuous endpoints e0, e1 (3,): quantize (into the delta
     range), then `rounds` of LS refit and, if `polish`, a ±1 polish, keeping the best.
     A finite `start` is the error of the quantized q0, q1, index passed in (not scored
-    again). Writes q0, q1 int64 (3,) and index int64 (16,); returns the best's error."""
+    again). Writes q0, q1 int64 (3,) and index int64 (16,); returns the best's error.
+    s: Scratch (pal[0], cont rows 0-3, trial, trial_index, polish_*)."""
     bits = _BITS[mode]
     limit = _DELTA_HI[mode] if _TRANSFORMED[mode] else _NO_LIMIT
     zeros, full = _ONE_SUBSET, _ALL16
-    pal = np.empty((16, 3))
-    c0, c1, t0, t1 = e0.copy(), e1.copy(), np.empty(3, np.int64), np.empty(3, np.int64)
-    ti = np.empty(16, np.int64)
+    pal = s.pal[0]
+    c0, c1, n0, n1 = s.cont[0], s.cont[1], s.cont[2], s.cont[3]
+    t0, t1, ti = s.trial[0], s.trial[1], s.trial_index
+    c0[:], c1[:] = e0, e1
     best = start
     if not np.isfinite(start):
         _quantize_pair(c0, c1, signed, bits, limit, q0, q1)
         _palette(q0, q1, signed, bits, _W4, table, pal)
         best = _pick(pal, pal, zeros, full, target, index)
     for _ in range(rounds):
-        n0, n1 = c0.copy(), c1.copy()
+        n0[:], n1[:] = c0, c1
         _refit(q0, q1, bits, _W4, index, zeros, 0, target, interp, tangent, signed, table,
                n0, n1)
         _quantize_pair(n0, n1, signed, bits, limit, t0, t1)
         _palette(t0, t1, signed, bits, _W4, table, pal)
         err = _pick(pal, pal, zeros, full, target, ti)
         if err < best:
-            best, c0, c1 = err, n0, n1
+            best = err
+            c0[:], c1[:] = n0, n1
             q0[:], q1[:], index[:] = t0, t1, ti
         if polish:
             t0[:], t1[:] = q0, q1
-            _polish(t0, t1, bits, index, limit, target, signed, table)
+            _polish(t0, t1, bits, index, limit, target, signed, table, s)
             _palette(t0, t1, signed, bits, _W4, table, pal)
             err = _pick(pal, pal, zeros, full, target, ti)
             if err < best:
@@ -320,15 +363,15 @@ def _fit_one_region(mode, e0, e1, start, rounds, polish, target, interp, tangent
 
 
 @numba.njit(cache=True)
-def _axis_start(target, interp, tangent, signed, table, fractions, q0, q1, index, e0, e1):
+def _axis_start(target, interp, tangent, signed, table, fractions, q0, q1, index, e0, e1, s):
     """Mode-11 endpoints at `fractions` (F,2) of the block's extent along its principal axis,
-    the best scored: writes q0, q1, index and its continuous e0, e1; returns its error."""
+    the best scored: writes q0, q1, index and its continuous e0, e1; returns its error.
+    s: Scratch (pal[0], axis, trial, trial_index)."""
     everyone, full = _ONE_SUBSET, _ALL16
-    lo, hi = np.empty(3), np.empty(3)
+    lo, hi, c0, c1 = s.axis[0], s.axis[1], s.axis[2], s.axis[3]
     _principal_extremes(interp, everyone, 0, 6, lo, hi)
-    pal = np.empty((16, 3))
-    t0, t1, ti = np.empty(3, np.int64), np.empty(3, np.int64), np.empty(16, np.int64)
-    c0, c1 = np.empty(3), np.empty(3)
+    pal = s.pal[0]
+    t0, t1, ti = s.trial[0], s.trial[1], s.trial_index
     best = np.inf
     for f in range(len(fractions)):
         for c in range(3):
@@ -341,6 +384,18 @@ def _axis_start(target, interp, tangent, signed, table, fractions, q0, q1, index
             best = err
             q0[:], q1[:], index[:], e0[:], e1[:] = t0, t1, ti, c0, c1
     return best
+
+
+@numba.njit(cache=True)
+def _delta_excess(mode, e0, e1, signed):
+    """How far the continuous pair e0, e1 (3,) overflows delta mode `mode`'s range: the
+    largest per-channel |q1 − q0| / delta limit at its precision (≤ 1: stored unclamped)."""
+    bits = _BITS[mode]
+    excess = 0.0
+    for c in range(3):
+        span = abs(_quantize(e1[c], signed, bits) - _quantize(e0[c], signed, bits))
+        excess = max(excess, span / _DELTA_HI[mode, c])
+    return excess
 
 
 # ---------------------------------------------------------------- two regions (modes 1-10)
@@ -401,42 +456,43 @@ def _partition_estimates(interp, moments, sums, out):
 
 
 @numba.njit(cache=True)
-def _fit_partition(p, iterations, target, interp, tangent, signed, table, ends):
+def _fit_partition(p, iterations, target, interp, tangent, signed, table, ends, s):
     """Continuous endpoints of partition p into ends float64 (4,3) (w, x: subset 0; y, z:
     subset 1): masked principal axis, `iterations` weighted LS refits at full precision,
-    each subset oriented so that its anchor texel is nearer its first endpoint."""
+    each subset oriented so that its anchor texel is nearer its first endpoint.
+    s: Scratch (pal[0], trial, trial_index)."""
     subset = _PARTITIONS[p]
-    pal = np.empty((8, 3))
-    q0, q1, index = np.empty(3, np.int64), np.empty(3, np.int64), np.empty(16, np.int64)
-    full, no_limit = _ALL8, _NO_LIMIT
-    for s in range(2):
-        e0, e1 = ends[2 * s], ends[2 * s + 1]
-        _principal_extremes(interp, subset, s, 4, e0, e1)
+    pal = s.pal[0, :8]
+    q0, q1, index = s.trial[0], s.trial[1], s.trial_index
+    for region in range(2):
+        e0, e1 = ends[2 * region], ends[2 * region + 1]
+        _principal_extremes(interp, subset, region, 4, e0, e1)
         for _ in range(iterations):
-            _quantize_pair(e0, e1, signed, FULL_BITS, no_limit, q0, q1)
+            _quantize_pair(e0, e1, signed, FULL_BITS, _NO_LIMIT, q0, q1)
             _palette(q0, q1, signed, FULL_BITS, _W3, table, pal)
-            _pick(pal, pal, subset, full, target, index)
-            _refit(q0, q1, FULL_BITS, _W3, index, subset, s, target, interp, tangent, signed,
-                   table, e0, e1)
-        anchor = _ANCHOR2[p] if s else 0
+            # indices of this region's texels only (the others' are not read)
+            _pick(pal, pal, subset, _SUBSET_LIMIT[p, region], target, index)
+            _refit(q0, q1, FULL_BITS, _W3, index, subset, region, target, interp, tangent,
+                   signed, table, e0, e1)
+        anchor = _ANCHOR2[p] if region else 0
         d0 = d1 = 0.0
         for c in range(3):
             d0 += (interp[anchor, c] - e0[c]) ** 2
             d1 += (interp[anchor, c] - e1[c]) ** 2
         if d0 > d1:
-            tmp = e0.copy()
-            e0[:] = e1
-            e1[:] = tmp
+            for c in range(3):
+                e0[c], e1[c] = e1[c], e0[c]
 
 
 @numba.njit(cache=True)
 def _quantize_two_region(mode, ends, signed, q):
     """Continuous ends (4,3) → mode's endpoints int64 (4,3): w quantized, the others clamped
     into w ± the delta range (and the endpoint range) when the mode is delta-coded.
-    Returns whether any endpoint was clamped."""
+    Returns how far the deltas overflowed that range: the largest |delta| / its limit
+    (> 1: an endpoint was clamped; 0 for mode 10)."""
     bits = _BITS[mode]
     top = _qmax(signed, bits)
-    clamped = False
+    excess = 0.0
     for c in range(3):
         w = _quantize(ends[0, c], signed, bits)
         q[0, c] = w
@@ -444,18 +500,18 @@ def _quantize_two_region(mode, ends, signed, q):
             v = _quantize(ends[e, c], signed, bits)
             if _TRANSFORMED[mode]:
                 hi = _DELTA_HI[mode, c]
-                kept = min(max(w + min(max(v - w, -hi - 1), hi), -top if signed else 0), top)
-                clamped |= kept != v
-                v = kept
+                excess = max(excess, (v - w) / hi if v > w else (w - v) / (hi + 1))
+                v = min(max(w + min(max(v - w, -hi - 1), hi), -top if signed else 0), top)
             q[e, c] = v
-    return clamped
+    return excess
 
 
 @numba.njit(cache=True)
-def _score_two_region(mode, q, p, target, signed, table, index):
-    """Exact error of mode's endpoints q (4,3) in partition p, the anchors' indices < 4."""
+def _score_two_region(mode, q, p, target, signed, table, index, pal):
+    """Exact error of mode's endpoints q (4,3) in partition p, the anchors' indices < 4;
+    pal float64 (2,≥8,3) is scratch."""
     bits = _BITS[mode]
-    pal0, pal1 = np.empty((8, 3)), np.empty((8, 3))
+    pal0, pal1 = pal[0, :8], pal[1, :8]
     _palette(q[0], q[1], signed, bits, _W3, table, pal0)
     _palette(q[2], q[3], signed, bits, _W3, table, pal1)
     return _pick(pal0, pal1, _PARTITIONS[p], _ANCHOR_LIMIT[p], target, index)
@@ -475,11 +531,11 @@ def _put(words, position, value, width):
 
 
 @numba.njit(cache=True)
-def _pack_block(mode, ends, partition, index, out):
+def _pack_block(mode, ends, partition, index, out, words):
     """One block in `mode` into out uint8 (16,): endpoints int64 (4,3) absolute in the mode's
     units (delta-coded here), partition, indices int64 (16,) (the anchors' fit their
-    shortened width), as bc6h_modes.pack and layout.pack do."""
-    words = np.zeros(2, np.uint64)
+    shortened width), as bc6h_modes.pack and layout.pack do; words uint64 (2,) is scratch."""
+    words[:] = 0
     position = _put(words, 0, _MODE_VALUE[mode], _MODE_WIDTH[mode])
     for h in range(_HEADER_LEN[mode]):
         field = _HEADER_FIELD[mode, h]
@@ -501,78 +557,117 @@ def _pack_block(mode, ends, partition, index, out):
 # ---------------------------------------------------------------- one block, all blocks
 
 @numba.njit(cache=True)
-def _encode_block(target, interp, tangent, signed, table, fractions, iterations, polish,
-                  keep11, delta_modes, delta_rounds, partitions, two_modes, mode_budget,
-                  skip_below, fit_iterations, ends_out, index_out):
-    """The best candidate of one block (target, interp, tangent float64 (16,3)): writes its
-    endpoints int64 (4,3) and indices (16,); returns (error, mode, partition)."""
-    q0, q1, index = np.empty(3, np.int64), np.empty(3, np.int64), np.empty(16, np.int64)
-    e0, e1 = np.empty(3), np.empty(3)
-    best = _axis_start(target, interp, tangent, signed, table, fractions, q0, q1, index, e0, e1)
-    best = _fit_one_region(11, e0, e1, best, iterations, polish, target, interp, tangent,
-                           signed, table, q0, q1, index)
+def _scratch():
+    """A Scratch: the work arrays of one thread's blocks (each function names the fields
+    it uses; callers and callees use disjoint ones)."""
+    return Scratch(np.empty((2, 16, 3)), np.empty((4, 3)), np.empty((2, 3), np.int64),
+                   np.empty(16, np.int64), np.empty((2, 3), np.int64), np.empty(9),
+                   np.empty(16, np.int64), np.empty(16), np.empty((16, 3)), np.empty((4, 3)), np.empty((2, 3), np.int64), np.empty((2, 3)),
+                   np.empty((2, 3), np.int64), np.empty((2, 16), np.int64), np.empty(32),
+                   np.empty(32, np.int64), np.empty((16, 9)), np.empty((3, 9)),
+                   np.empty((4, 3)), np.empty((4, 3), np.int64), np.empty(2, np.uint64),
+                   np.empty((3, 16, 3)), np.empty((4, 3), np.int64), np.empty(16, np.int64))
+
+
+@numba.njit(cache=True)
+def _smallest(values, k, order):
+    """The indices of the k smallest values float64 (N,) into order int64 (≥k,), ascending,
+    ties to the lower index (selection: k is small)."""
+    n = len(values)
+    for r in range(k):
+        chosen = -1
+        for i in range(n):
+            taken = False
+            for j in range(r):
+                taken |= order[j] == i
+            if not taken and (chosen < 0 or values[i] < values[chosen]):
+                chosen = i
+        order[r] = chosen
+
+
+@numba.njit(cache=True)
+def _encode_block(target, interp, tangent, signed, table, o, ends_out, index_out, s):
+    """The best candidate of one block (target, interp, tangent float64 (16,3)) under the
+    Search options o: writes its endpoints int64 (4,3) and indices (16,); returns (error,
+    mode, partition). s: Scratch (q11, e11, qd, index2, estimates, order, moments, sums,
+    ends2, q2, and those of the functions it calls)."""
+    q0, q1, index = s.q11[0], s.q11[1], s.index2[0]
+    e0, e1 = s.e11[0], s.e11[1]
+    best = _axis_start(target, interp, tangent, signed, table, o.fractions, q0, q1, index, e0,
+                       e1, s)
+    best = _fit_one_region(11, e0, e1, best, o.iterations, o.polish, target, interp, tangent,
+                           signed, table, q0, q1, index, s)
     ends_out[:] = 0
     ends_out[0], ends_out[1], index_out[:] = q0, q1, index
     mode, partition = 11, 0
-    if not keep11:      # the other modes' starting point only
+    if not o.keep11:      # the other modes' starting point only
         best = np.inf
     for c in range(3):
         e0[c] = _unquantize(q0[c], signed, 10)
         e1[c] = _unquantize(q1[c], signed, 10)
-    d0, d1, di = np.empty(3, np.int64), np.empty(3, np.int64), np.empty(16, np.int64)
-    for m in delta_modes:
-        err = _fit_one_region(m, e0, e1, np.inf, delta_rounds, polish, target, interp, tangent, signed,
-                              table, d0, d1, di)
+    d0, d1, di = s.qd[0], s.qd[1], s.index2[1]
+    unclamped = 0
+    for m in o.delta_modes:       # highest precision first
+        if o.delta_budget and unclamped == o.delta_budget:
+            break
+        excess = _delta_excess(m, e0, e1, signed)
+        if excess > 1.0 + o.delta_slack and np.isfinite(best):   # (a block gets a mode)
+            continue
+        err = _fit_one_region(m, e0, e1, np.inf, o.delta_rounds, o.polish, target, interp,
+                              tangent, signed, table, d0, d1, di, s)
         if err < best:
             best, mode = err, m
             ends_out[0], ends_out[1], index_out[:] = d0, d1, di
+        unclamped += excess <= 1.0
     if mode >= 11 and index_out[0] >= 8:       # texel 0's index top bit is implicit
-        tmp = ends_out[0].copy()
-        ends_out[0] = ends_out[1]
-        ends_out[1] = tmp
-        index_out[:] = 15 - index_out
-    if partitions == 0 or len(two_modes) == 0 or best <= skip_below:
+        for c in range(3):
+            ends_out[0, c], ends_out[1, c] = ends_out[1, c], ends_out[0, c]
+        for t in range(16):
+            index_out[t] = 15 - index_out[t]
+    if o.partitions == 0 or len(o.two_modes) == 0 or best <= o.skip_below:
         return best, mode, partition
-    estimates = np.empty(32)
-    _partition_estimates(interp, np.empty((16, 9)), np.empty((3, 9)), estimates)
-    order = np.argsort(estimates)
-    cont = np.empty((4, 3))
-    q = np.empty((4, 3), np.int64)
-    for k in range(partitions):
-        p = order[k]
-        _fit_partition(p, fit_iterations, target, interp, tangent, signed, table, cont)
+    _partition_estimates(interp, s.moments, s.sums, s.estimates)
+    _smallest(s.estimates, o.partitions, s.order)
+    cont, q = s.ends2, s.q2
+    for k in range(o.partitions):
+        p = s.order[k]
+        _fit_partition(p, o.fit_iterations, target, interp, tangent, signed, table, cont, s)
         stored = 0
-        for m in two_modes:
-            if mode_budget and stored == mode_budget:
+        for m in o.two_modes:
+            if o.mode_budget and stored == o.mode_budget:
                 break
-            stored += not _quantize_two_region(m, cont, signed, q)
-            err = _score_two_region(m, q, p, target, signed, table, di)
+            excess = _quantize_two_region(m, cont, signed, q)
+            stored += excess <= 1.0
+            if excess > 1.0 + o.two_region_slack and np.isfinite(best):
+                continue
+            err = _score_two_region(m, q, p, target, signed, table, di, s.pal)
             if err < best:
                 best, mode, partition = err, m, p
                 ends_out[:], index_out[:] = q, di
     return best, mode, partition
 
 
+_CHUNK = 64   # blocks per parallel task (each task allocates its Scratch once)
+
+
 @numba.njit(cache=True, parallel=True)
-def _encode_blocks(x, half, signed, log, table, fractions, iterations, polish, keep11,
-                   delta_modes, delta_rounds, partitions, two_modes, mode_budget, skip_below,
-                   fit_iterations):
+def _encode_blocks(x, half, signed, log, table, search):
     """`_encode_block` of every sanitized block x float32 (B,16,3) (half: its half bit
-    patterns uint16): the blocks uint8 (B,16), their scored errors float64 (B,) and modes
-    int64 (B,)."""
+    patterns uint16) under the Search options: the blocks uint8 (B,16), their scored errors
+    float64 (B,) and modes int64 (B,). Each block is encoded alone: the same bytes at any
+    thread count."""
     n = x.shape[0]
     out = np.empty((n, 16), np.uint8)
     err = np.empty(n)
     mode = np.empty(n, np.int64)
-    for b in numba.prange(n):
-        target, interp, tangent = np.empty((16, 3)), np.empty((16, 3)), np.empty((16, 3))
-        _block_targets(x[b], half[b], signed, log, target, interp, tangent)
-        ends, index = np.empty((4, 3), np.int64), np.empty(16, np.int64)
-        err[b], mode[b], partition = _encode_block(
-            target, interp, tangent, signed, table, fractions, iterations, polish, keep11,
-            delta_modes, delta_rounds, partitions, two_modes, mode_budget, skip_below,
-            fit_iterations, ends, index)
-        _pack_block(mode[b], ends, partition, index, out[b])
+    for task in numba.prange((n + _CHUNK - 1) // _CHUNK):
+        s = _scratch()
+        target, interp, tangent = s.targets[0], s.targets[1], s.targets[2]
+        for b in range(task * _CHUNK, min(n, (task + 1) * _CHUNK)):
+            _block_targets(x[b], half[b], signed, log, target, interp, tangent)
+            err[b], mode[b], partition = _encode_block(
+                target, interp, tangent, signed, table, search, s.ends, s.index, s)
+            _pack_block(mode[b], s.ends, partition, s.index, out[b], s.words)
     return out, err, mode
 
 
@@ -585,19 +680,21 @@ def _by_precision(modes) -> np.ndarray:
 def encode_scored(x: np.ndarray, *, modes=tuple(range(1, 15)), partitions: int = 2,
                   mode_budget: int = 0, skip_below: float = 0.0, signed: bool = False,
                   metric: str = "log", axis_starts: int = 10, iterations: int = 2,
-                  polish: bool = True, rounds: int = 1, fit_iterations: int = 2):
+                  polish: bool = True, rounds: int = 1, fit_iterations: int = 2,
+                  delta_slack: float = np.inf, delta_budget: int = 0,
+                  two_region_slack: float = np.inf):
     """Sanitized blocks float32 (B,16,3) → (blocks uint8 (B,16), each block's error as
     scored float64 (B,), its mode int64 (B,)); options as `encode`, not checked."""
     x = np.ascontiguousarray(x, np.float32)
     # Fixed argument types: numba compiles once per type signature (an int skip_below
     # would compile the whole encoder again).
-    return _encode_blocks(
-        x, x.astype(np.float16).view(np.uint16), bool(signed), metric == "log",
-        metric_table(metric), np.array(bc6h.AXIS_FRACTIONS[:axis_starts], np.float64),
-        int(iterations), bool(polish), 11 in modes,
-        np.array([m for m in modes if m in (12, 13, 14)], np.int64), int(rounds),
-        int(partitions), _by_precision(modes), int(mode_budget), float(skip_below),
-        int(fit_iterations))
+    search = Search(
+        np.array(bc6h.AXIS_FRACTIONS[:axis_starts], np.float64), int(iterations),
+        bool(polish), 11 in modes, np.array([m for m in (14, 13, 12) if m in modes], np.int64),
+        int(rounds), float(delta_slack), int(delta_budget), int(partitions), _by_precision(modes), int(mode_budget), float(two_region_slack),
+        float(skip_below), int(fit_iterations))
+    return _encode_blocks(x, x.astype(np.float16).view(np.uint16), bool(signed),
+                          metric == "log", metric_table(metric), search)
 
 
 def encode(blocks, *, signed: bool = False, metric: str = "log", retry_above: float = np.inf,
@@ -609,12 +706,17 @@ def encode(blocks, *, signed: bool = False, metric: str = "log", retry_above: fl
 
     - mode 11 starts from the best of the first `axis_starts` of bc6h.AXIS_FRACTIONS, then
       `iterations` of LS refit (each followed by a ±1 polish if `polish`);
-    - modes 12-14 take `rounds` of the same from its endpoints;
+    - modes 14, 13, 12 (highest precision first) take `rounds` of the same from its
+      endpoints. A mode whose range the mode-11 endpoints overflow by more than the fraction `delta_slack`
+      is skipped; with `delta_budget` > 0 the search stops after that many modes that hold
+      them unclamped;
     - modes 1-10 are tried in each block's `partitions` best-estimated partitions, each
       fitted with `fit_iterations` LS rounds, in order of endpoint precision: with
       `mode_budget` > 0 a partition stops after that many modes that stored its endpoints
-      unclamped (a lower precision rarely does better); blocks whose one-region squared
-      error (summed over texels and channels, in the metric) is ≤ `skip_below` skip them.
+      unclamped (a lower precision rarely does better), and a mode whose deltas overflow
+      their range by more than the fraction `two_region_slack` is not scored; blocks whose
+      one-region squared error (summed over texels and channels, in the metric) is
+      ≤ `skip_below` skip them.
 
     Blocks whose error is still above `retry_above` are encoded again with the options
     `retry` (a wider search) and keep the better of the two: the error of an image sits in
@@ -645,7 +747,8 @@ def encode(blocks, *, signed: bool = False, metric: str = "log", retry_above: fl
     return data
 
 
-def check_options(*, metric="log", modes=(11,), partitions=0, axis_starts=1, **_) -> None:
+def check_options(*, metric="log", modes=(11,), partitions=0, axis_starts=1,
+                  delta_slack=np.inf, two_region_slack=np.inf, **_) -> None:
     """JaxlmError naming the first impossible option of `encode`."""
     if not set(modes) <= set(layout.MODES):
         raise JaxlmError(f"BC6H encode: modes must be a subset of 1..14, got {modes}")
@@ -656,3 +759,6 @@ def check_options(*, metric="log", modes=(11,), partitions=0, axis_starts=1, **_
                          f"got {axis_starts}")
     if metric not in bc6h.METRICS:
         raise JaxlmError(f"BC6H encode: metric must be one of {bc6h.METRICS}, got {metric!r}")
+    for name, slack in (("delta_slack", delta_slack), ("two_region_slack", two_region_slack)):
+        if not slack >= 0:
+            raise JaxlmError(f"BC6H encode: {name} must be ≥ 0, got {slack}")

@@ -26,14 +26,21 @@ ALL_MODES = tuple(range(1, 15))
 # The modes that won at least 1% of the blocks of the benchmark's lightmaps and HDR images
 # with every mode tried (4, 5, 8, 9 and 14 won under 0.5%): fast tries only these.
 FAST_MODES = (1, 2, 3, 6, 7, 10, 11, 12, 13)
+# fast and default skip the delta-coded modes whose deltas the fitted endpoints overflow by
+# more than half their range (12-14) or twice it (1-9): such a mode's clamped endpoints
+# rarely win: on the benchmark's lightmaps and HDR images these limits changed the total
+# error by under 0.002% for 10-35% less time (tighter two-region limits cost the
+# lightmaps up to 8%).
+SLACKS = dict(delta_slack=0.5, two_region_slack=2.0)
 # Each quality preset: (encoder, its options); benchmarks/bc6h.py measures them.
 # fast and default run the compiled encoder (bc6h_compiled). fast: mode 11 from the best of
 # 3 axis starts with one LS refit (1 start: 26% higher RMSLE on the monastery lightmaps for
 # 4% more speed), modes 12-13 quantized from it, FAST_MODES in the
-# best-estimated partition, the highest-precision mode that stores it unclamped (and any
-# clamped one above it), and no two-region search for blocks whose one-region error is
+# best-estimated partition, the highest-precision mode that stores it unclamped (and the
+# clamped ones above it within SLACKS), and no two-region search for blocks whose one-region error is
 # already below 3e-3 (squared log error summed over the block's 48 values). default: 3
-# axis starts, LS refit and ±1 polish for every one-region mode, all modes in the 2 best
+# axis starts, LS refit and ±1 polish for every one-region mode (of modes 14, 13, 12 only
+# down to the first that holds the mode-11 endpoints unclamped), all modes in the 2 best
 # partitions, two LS rounds each, skipped below 1e-3; blocks still above 0.1 are encoded
 # again with every mode in 6 partitions, all 10 axis starts and more refits (about 1.5%
 # of the blocks, 2-7% more time, 1.5-2% lower RMSLE on 256² images). best: the JAX encoder
@@ -41,10 +48,11 @@ FAST_MODES = (1, 2, 3, 6, 7, 10, 11, 12, 13)
 PRESETS = {
     "fast": ("compiled", dict(modes=FAST_MODES, partitions=1, mode_budget=1, skip_below=3e-3,
                               axis_starts=3, iterations=1, polish=False, rounds=0,
-                              fit_iterations=1)),
+                              fit_iterations=1, **SLACKS)),
     "default": ("compiled", dict(modes=ALL_MODES, partitions=2, mode_budget=1,
                                  skip_below=1e-3, axis_starts=3, iterations=1, polish=True,
-                                 rounds=1, fit_iterations=2, retry_above=0.1,
+                                 rounds=1, fit_iterations=2, delta_budget=1, **SLACKS,
+                                 retry_above=0.1,
                                  retry=dict(modes=ALL_MODES, partitions=6, axis_starts=10,
                                             iterations=2, rounds=2, fit_iterations=3))),
     "best": ("jax", dict(modes=ALL_MODES, partitions=8, rounds=2, refits=1, iterations=3,

@@ -1,10 +1,12 @@
 """The compiled BC6H encoder: every mode decodes in bcdec (imagecodecs) bit-exactly as the
 encoder scored it, its packing agrees with the numpy packer, and the mode choice pays."""
 
+import numba
 import numpy as np
 import pytest
 
 from jaxlm.bc import bc6h, bc6h_compiled, bc6h_modes, layout
+from jaxlm.bc.encoding import PRESETS, SLACKS
 from jaxlm.contracts.errors import JaxlmError
 
 from test_bc6h import bcdec
@@ -49,7 +51,8 @@ def test_pack_block_agrees_with_pack():
             index[0] >>= 1
             if mode.regions == 2:
                 index[layout.ANCHOR2[partition]] >>= 1
-            bc6h_compiled._pack_block(number, ends, partition, index, out)
+            bc6h_compiled._pack_block(number, ends, partition, index, out,
+                                      np.empty(2, np.uint64))
             expected = bc6h_modes.pack(np.array([number]), ends[None], np.array([partition]),
                                        index[None])[0]
             np.testing.assert_array_equal(out, expected, err_msg=f"mode {number}")
@@ -72,10 +75,70 @@ def test_presets_never_worse_than_mode11_and_pay(mixed_blocks):  # noqa: F811
     assert len(set(layout.block_modes(layout.block_bits(every)).tolist()) - {11}) >= 5
 
 
+def test_polish_matches_the_texel_sum():
+    """The ±1 polish, which sums each candidate's error per index in use, picks the pair a
+    direct per-texel sum over all nine candidates picks (indices fixed, per channel)."""
+    rng = np.random.default_rng(9)
+    table = bc6h_compiled.metric_table("log")
+    scratch = bc6h_compiled._scratch()
+    weights = layout.WEIGHTS4.astype(np.int64)
+    for trial in range(200):
+        bits = (10, 11, 12, 16)[trial % 4]
+        top = (1 << bits) - 1
+        q0, q1 = rng.integers(0, top + 1, (2, 3))
+        index = rng.integers(0, 16, 16) if trial % 2 else rng.integers(5, 9, 16)
+        target = np.log2(1 + rng.uniform(0, 2e4, (16, 3)))
+        got0, got1 = q0.copy(), q1.copy()
+        bc6h_compiled._polish(got0, got1, bits, index, np.full(3, -1, np.int64), target,
+                              False, table, scratch)
+        for c in range(3):
+            best = None
+            for a in (-1, 0, 1):
+                for b in (-1, 0, 1):
+                    c0, c1 = np.clip([q0[c] + a, q1[c] + b], 0, top)
+                    u0, u1 = (layout.unquantize(np.array([v]), bits, False)[0].astype(np.int64)
+                              for v in (c0, c1))
+                    v = (u0 * (64 - weights[index]) + u1 * weights[index] + 32) >> 6
+                    err = np.sum((table[(v * 31) >> 6] - target[:, c]) ** 2)
+                    if best is None or err < best[0] * (1 - 1e-12):
+                        best = (err, c0, c1)
+            assert (got0[c], got1[c]) == best[1:], (trial, c)
+
+
+def test_same_bytes_at_any_thread_count(mixed_blocks):  # noqa: F811
+    """Each block is encoded alone: the default preset's bytes do not depend on how many
+    threads share the blocks."""
+    options = {k: v for k, v in PRESETS["default"][1].items() if "retry" not in k}
+    threads = numba.get_num_threads()
+    try:
+        numba.set_num_threads(1)
+        one = bc6h_compiled.encode(mixed_blocks, **options)
+    finally:
+        numba.set_num_threads(threads)
+    np.testing.assert_array_equal(one, bc6h_compiled.encode(mixed_blocks, **options))
+
+
+def test_slacks_skip_only_losing_modes(mixed_blocks):  # noqa: F811
+    """Not scoring the delta-coded modes that the fitted endpoints overflow by more than
+    the presets' slacks costs under 0.5% of the error of scoring every mode, and with no
+    mode left to score a block still gets one (mode 12 alone, any slack)."""
+    options = {k: v for k, v in PRESETS["default"][1].items()
+               if "retry" not in k and k not in SLACKS}
+    full = bc6h_compiled.encode(mixed_blocks, **options)
+    gated = bc6h_compiled.encode(mixed_blocks, **options, **SLACKS)
+    e_full, e_gated = (metric_error(d, mixed_blocks, False, "log").sum() for d in (full, gated))
+    assert e_gated <= 1.005 * e_full
+    x, _ = bc6h.sanitize(mixed_blocks, signed=False)
+    _, err, mode = bc6h_compiled.encode_scored(x, modes=(12,), partitions=0, delta_slack=0.0)
+    assert (mode == 12).all() and np.isfinite(err).all()
+
+
 @pytest.mark.parametrize("options,match", [(dict(modes=(0,)), "modes"),
                                            (dict(partitions=33), "partitions"),
                                            (dict(axis_starts=0), "axis_starts"),
-                                           (dict(metric="l1"), "metric")])
+                                           (dict(metric="l1"), "metric"),
+                                           (dict(delta_slack=-0.5), "delta_slack"),
+                                           (dict(two_region_slack=np.nan), "two_region_slack")])
 def test_bad_options(options, match):
     with pytest.raises(JaxlmError, match=match):
         bc6h_compiled.encode(np.zeros((4, 16, 3), np.float32), **options)

@@ -8,9 +8,9 @@ lighting maps of the same packed atlas:
   encode loop of `jaxlm optimize` before jaxlm.bc.texel_refine);
 - "reads, mode 11": texel_refine.encode_read with steps 0, no polish and all_modes None (the
   weighted mode-11 encoder only);
-- "reads + all modes": texel_refine.encode_read with its all-mode candidate per block;
 - "refine K": texel_refine.refine from the "reads, mode 11" blocks, K Adam steps then POLISH
-  rounds of the exact polish (K = 0: the polish alone), without the all-mode candidate.
+  rounds of the exact polish (K = 0: the polish alone), without the all-mode candidate;
+- "reads + all modes": texel_refine.encode_read with its all-mode candidate per block.
 The row `jaxlm optimize` runs (texel_refine's defaults) is marked *.
 Per row: seconds (the eight maps: encode, or encode + refine; after a warm-up that compiles), the weighted loss Σ w·(m(d) − ȳ)²
 summed over the maps, each map's texel RMSLE as report.json measures it (every texel against
@@ -126,14 +126,14 @@ def run(baked: Baked, layout: str, eps: float, steps, render=None, padding_weigh
                                                                            steps=0, polish_rounds=0, all_modes=None))
     rows.append(row("reads, mode 11", encode_seconds, baked, packing, fitted, loss(fitted), render))
     default = (texel_refine.DEFAULT_STEPS, texel_refine.DEFAULT_POLISH_ROUNDS)
-    both, seconds = timed_maps(lambda t: texel_refine.encode_read(images[t], values[t], reads, weights,
-                                                                  steps=0, polish_rounds=0))
-    rows.append(row("reads + all modes" + "*" * (default == (0, 0)), seconds, baked, packing, both, loss(both), render))
     for k in steps:
         refined, seconds = timed_maps(lambda t: texel_refine.refine(fitted[t], targets[t], weights, steps=k,
                                                                      polish_rounds=POLISH))
         mark = "*" if (k, POLISH) == default else ""
         rows.append(row(f"refine {k}{mark}", encode_seconds + seconds, baked, packing, refined, loss(refined), render))
+    both, seconds = timed_maps(lambda t: texel_refine.encode_read(images[t], values[t], reads, weights,
+                                                                  steps=0, polish_rounds=0))
+    rows.append(row("reads + all modes" + "*" * (default == (0, 0)), seconds, baked, packing, both, loss(both), render))
     return rows
 
 

@@ -15,6 +15,10 @@ or --baked; synthetic lightmap-like images when neither is given) and HDR images
 edges and highlights (jaxlm.bc.synthetic.hdr_scene_image), and a clear sky with small bright
 sources (sky_image), a different kind of HDR image the presets were not tuned on.
 
+--sections stages splits the compiled presets' (fast, default) time into the parts of their
+search: CPU µs per block on one thread for mode 11 alone, then with modes 12-14, modes 1-10
+and the retry of the hardest blocks added, on the compare section's data.
+
 The other sections (--sections speed refine two-region direction) study jaxlm's encoder
 itself: blocks come from the bake (texels scattered into the atlas by texel_xy; only fully
 covered 4×4 blocks are used: jaxlm.studies.bc_blocks) or the synthetic lightmap-like
@@ -30,10 +34,11 @@ from functools import partial
 
 import jax
 import jax.numpy as jnp
+import numba
 import numpy as np
 
 from jaxlm import bc
-from jaxlm.bc import bc6h, bc6h_modes, layout
+from jaxlm.bc import bc6h, bc6h_compiled, bc6h_modes, layout
 from jaxlm.bc.encoding import PRESETS, encode_blocks
 from jaxlm.bc.synthetic import direction_image, hdr_scene_image, lighting_image, sky_image
 from jaxlm.contracts.arrays import fill_index
@@ -160,6 +165,63 @@ def compare_table(baked, side, presets, profiles, seed):
                                                                      profiles).items():
             print(f"{label:16s} {err:9.5f} {psnr:8.2f} {p99:9.5f} {speed:9.3f} {cores:6.2f} "
                   f"{speed / cores:10.3f}")
+
+
+# ---------------------------------------------------------------- where the compiled encoder's time goes
+
+def stage_options(preset: str) -> dict:
+    """{stage: bc6h_compiled.encode options} of a compiled preset, each stage adding one
+    part of its search to the one before: mode 11, modes 12-14, modes 1-10, the retry."""
+    options = dict(PRESETS[preset][1])
+    first = {k: v for k, v in options.items() if k not in ("retry", "retry_above")}
+    one = [m for m in first["modes"] if m >= 11]
+    return {"mode 11": dict(first, modes=(11,), partitions=0),
+            "+ modes 12-14": dict(first, modes=tuple(one), partitions=0),
+            "+ modes 1-10": first,
+            "+ retry (the preset)": options}
+
+
+def stages_table(baked, side, presets, repeats, seed):
+    """CPU µs per block of each stage of the compiled presets on every compare data set, one
+    thread, stages interleaved over `repeats` runs (the medians: the machine is shared),
+    the squared log error summed over the blocks (every texel), the share of blocks each
+    mode family won and the share retried."""
+    threads = numba.get_num_threads()
+    numba.set_num_threads(1)
+    print("\n## Where the compiled presets' time goes: CPU µs per block, one thread, "
+          f"median of {repeats} interleaved runs")
+    print(f"{'data':10s} {'preset':8s} {'stage':22s} {'µs/block':>9s} {'added':>7s} "
+          f"{'sq. error':>10s}  won by 11 / 12-14 / 1-10, retried")
+    try:
+        for title, textures in compare_textures(baked, side, seed).items():
+            x, _ = bc6h.sanitize(np.concatenate([bc.image_to_blocks(im) for _, im, _ in
+                                                 textures]), signed=False)
+            for preset in [p for p in presets if PRESETS[p][0] == "compiled"]:
+                stages = stage_options(preset)
+                cpu = {name: [] for name in stages}
+                for name, options in stages.items():
+                    bc6h_compiled.encode(x[:64], **options)          # compile / load
+                for _ in range(repeats):
+                    for name, options in stages.items():
+                        start = time.process_time()
+                        data = bc6h_compiled.encode(x, **options)
+                        cpu[name].append(time.process_time() - start)
+                modes = layout.block_modes(layout.block_bits(data))
+                first = bc6h_compiled.encode_scored(x, **stages["+ modes 1-10"])[1]
+                won = [np.mean(f(modes)) for f in (lambda m: m == 11, lambda m: m > 11,
+                                                   lambda m: m < 11)]
+                retried = np.mean(first > PRESETS[preset][1].get("retry_above", np.inf))
+                before = 0.0
+                for name in stages:
+                    us = np.median(cpu[name]) / len(x) * 1e6
+                    err = block_sq_error(bc6h_compiled.encode(x, **stages[name]), x).sum()
+                    tail = (f"  {won[0]:.0%} / {won[1]:.0%} / {won[2]:.0%}, {retried:.1%}"
+                            if name == "+ retry (the preset)" else "")
+                    print(f"{title.split(':')[0][:10]:10s} {preset:8s} {name:22s} {us:9.2f} "
+                          f"{us - before:7.2f} {err:10.3f}{tail}")
+                    before = us
+    finally:
+        numba.set_num_threads(threads)
 
 
 # ---------------------------------------------------------------- data
@@ -453,7 +515,7 @@ def reference_table(baked, side, n_blocks, grid, radius, seed):
               f"{100 * np.mean(err_best > ref * (1 + 1e-6)):12.1f}%")
 
 
-SECTIONS = ("compare", "reference", "speed", "refine", "two-region", "direction")
+SECTIONS = ("compare", "stages", "reference", "speed", "refine", "two-region", "direction")
 
 
 def main() -> None:
@@ -491,6 +553,8 @@ def main() -> None:
     baked = Baked.load(path) if path else None
     if "compare" in args.sections:
         compare_table(baked, args.side, args.presets, args.profiles, args.seed)
+    if "stages" in args.sections:
+        stages_table(baked, args.side, args.presets, args.repeats, args.seed)
     if "reference" in args.sections:
         reference_table(baked, args.side, args.reference_blocks, args.grid, args.radius,
                         args.seed)

@@ -521,12 +521,13 @@ def _score_two_region(mode, q, p, target, signed, table, index, pal):
 
 @numba.njit(cache=True)
 def _put(words, position, value, width):
-    """Write the low `width` bits of value at bit `position` of the 128-bit block held as
-    two uint64 words (little-endian); returns the next position."""
-    for k in range(width):
-        if (value >> k) & 1:
-            p = position + k
-            words[p >> 6] |= np.uint64(1) << np.uint64(p & 63)
+    """Write the low `width` (≤ 16) bits of value at bit `position` of the 128-bit block
+    held as two uint64 words (little-endian); returns the next position."""
+    bits = np.uint64(value & ((1 << width) - 1))
+    word, shift = position >> 6, position & 63
+    words[word] |= bits << np.uint64(shift)
+    if shift + width > 64:
+        words[word + 1] |= bits >> np.uint64(64 - shift)
     return position + width
 
 

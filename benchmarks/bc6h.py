@@ -167,7 +167,7 @@ def compare_table(baked, side, presets, profiles, seed):
                   f"{speed / cores:10.3f}")
 
 
-# ---------------------------------------------------------------- where the compiled encoder's time goes
+# ---------------------------------------------------------------- the compiled presets, by stage
 
 def stage_options(preset: str) -> dict:
     """{stage: bc6h_compiled.encode options} of a compiled preset, each stage adding one

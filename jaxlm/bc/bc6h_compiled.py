@@ -563,7 +563,8 @@ def _scratch():
     it uses; callers and callees use disjoint ones)."""
     return Scratch(np.empty((2, 16, 3)), np.empty((4, 3)), np.empty((2, 3), np.int64),
                    np.empty(16, np.int64), np.empty((2, 3), np.int64), np.empty(9),
-                   np.empty(16, np.int64), np.empty(16), np.empty((16, 3)), np.empty((4, 3)), np.empty((2, 3), np.int64), np.empty((2, 3)),
+                   np.empty(16, np.int64), np.empty(16), np.empty((16, 3)), np.empty((4, 3)),
+                   np.empty((2, 3), np.int64), np.empty((2, 3)),
                    np.empty((2, 3), np.int64), np.empty((2, 16), np.int64), np.empty(32),
                    np.empty(32, np.int64), np.empty((16, 9)), np.empty((3, 9)),
                    np.empty((4, 3)), np.empty((4, 3), np.int64), np.empty(2, np.uint64),
@@ -692,7 +693,8 @@ def encode_scored(x: np.ndarray, *, modes=tuple(range(1, 15)), partitions: int =
     search = Search(
         np.array(bc6h.AXIS_FRACTIONS[:axis_starts], np.float64), int(iterations),
         bool(polish), 11 in modes, np.array([m for m in (14, 13, 12) if m in modes], np.int64),
-        int(rounds), float(delta_slack), int(delta_budget), int(partitions), _by_precision(modes), int(mode_budget), float(two_region_slack),
+        int(rounds), float(delta_slack), int(delta_budget), int(partitions),
+        _by_precision(modes), int(mode_budget), float(two_region_slack),
         float(skip_below), int(fit_iterations))
     return _encode_blocks(x, x.astype(np.float16).view(np.uint16), bool(signed),
                           metric == "log", metric_table(metric), search)
@@ -708,9 +710,9 @@ def encode(blocks, *, signed: bool = False, metric: str = "log", retry_above: fl
     - mode 11 starts from the best of the first `axis_starts` of bc6h.AXIS_FRACTIONS, then
       `iterations` of LS refit (each followed by a ±1 polish if `polish`);
     - modes 14, 13, 12 (highest precision first) take `rounds` of the same from its
-      endpoints. A mode whose range the mode-11 endpoints overflow by more than the fraction `delta_slack`
-      is skipped; with `delta_budget` > 0 the search stops after that many modes that hold
-      them unclamped;
+      endpoints. A mode whose delta range the mode-11 endpoints overflow by more than the
+      fraction `delta_slack` is skipped; with `delta_budget` > 0 the search stops after
+      that many modes that hold them unclamped;
     - modes 1-10 are tried in each block's `partitions` best-estimated partitions, each
       fitted with `fit_iterations` LS rounds, in order of endpoint precision: with
       `mode_budget` > 0 a partition stops after that many modes that stored its endpoints

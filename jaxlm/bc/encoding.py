@@ -35,16 +35,18 @@ SLACKS = dict(delta_slack=0.5, two_region_slack=2.0)
 # Each quality preset: (encoder, its options); benchmarks/bc6h.py measures them.
 # fast and default run the compiled encoder (bc6h_compiled). fast: mode 11 from the best of
 # 3 axis starts with one LS refit (1 start: 26% higher RMSLE on the monastery lightmaps for
-# 4% more speed), modes 12-13 quantized from it, FAST_MODES in the
-# best-estimated partition, the highest-precision mode that stores it unclamped (and the
-# clamped ones above it within SLACKS), and no two-region search for blocks whose one-region error is
+# 4% more speed), modes 12-13 quantized from it, FAST_MODES in the best-estimated
+# partition, the highest-precision mode that stores it unclamped (and the clamped ones
+# above it within SLACKS), and no two-region search for blocks whose one-region error is
 # already below 3e-3 (squared log error summed over the block's 48 values). default: 3
 # axis starts, LS refit and ±1 polish for every one-region mode (of modes 14, 13, 12 only
 # down to the first that holds the mode-11 endpoints unclamped), all modes in the 2 best
 # partitions, two LS rounds each, skipped below 1e-3; blocks still above 0.1 are encoded
-# again with every mode in 6 partitions, all 10 axis starts and more refits (about 1.5%
-# of the blocks, 2-7% more time, 1.5-2% lower RMSLE on 256² images). best: the JAX encoder
-# (bc6h_modes): 8 partitions, every mode, refits, optax refinement of mode 11.
+# again with every mode in 6 partitions, all 10 axis starts and more refits (1-3% of the
+# blocks; on the benchmark's 512² lightmaps 15% less squared error for 40% more time, on
+# its HDR images 3% for 10%; its slacks and first-unclamped budgets left its error
+# unchanged on all three data sets). best: the JAX encoder (bc6h_modes): 8 partitions,
+# every mode, refits, optax refinement of mode 11.
 PRESETS = {
     "fast": ("compiled", dict(modes=FAST_MODES, partitions=1, mode_budget=1, skip_below=3e-3,
                               axis_starts=3, iterations=1, polish=False, rounds=0,
@@ -54,7 +56,8 @@ PRESETS = {
                                  rounds=1, fit_iterations=2, delta_budget=1, **SLACKS,
                                  retry_above=0.1,
                                  retry=dict(modes=ALL_MODES, partitions=6, axis_starts=10,
-                                            iterations=2, rounds=2, fit_iterations=3))),
+                                            iterations=2, rounds=2, fit_iterations=3,
+                                            mode_budget=1, delta_budget=1, **SLACKS))),
     "best": ("jax", dict(modes=ALL_MODES, partitions=8, rounds=2, refits=1, iterations=3,
                          polish_rounds=3, refine_steps=16)),
 }

@@ -29,9 +29,17 @@ the rest (next events, sky escapes: occlusion rays from path vertices) occlusion
 random texels into their hemisphere, mixed in the pass's proportions. Goals: both passes at >= 60% of their ceiling; 3500²
 (about 6.5 M texels) in <= 4 min and 8 GB, 4800² (about 12 M) in <= 8 min and 12 GB, on 2 cores.
 
+Old against new (--baseline REV): every size is baked by the code of git revision REV (checked
+out into a temporary git worktree and run there in its own subprocess, so it uses its own
+benchmarks/bake.py child) and by this tree's, --baseline-repeats times each in the order old,
+new, new, old, ... (so that a drift of the shared machine's load hits both alike), each tree
+warmed up first by a small GI bake so that neither pays numba's compilation; it prints the
+medians of the lighting stage, each pass and the whole bake, old against new (issue 16: the GI
+lighting faster, the direct-only bake at its speed).
+
 Run from the repository root (heavy; serialize with the other helpers):
     flock /tmp/jaxlm-heavy.lock python -m benchmarks.bake [--sizes 1024 3500] [--gi-sizes 3500]
-        [--out-dir DIR]
+        [--out-dir DIR] [--baseline REV]
 --out-dir also keeps each bake as DIR/monastery_<size>.npz (`python -m benchmarks.data` makes
 the benchmark data's bakes without the timing).
 """
@@ -39,12 +47,14 @@ the benchmark data's bakes without the timing).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import resource
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -298,19 +308,100 @@ def print_gi_table(rows: list[dict]) -> None:
                   f"{'met' if r['peak_rss_gb'] <= gb else 'NOT met'}")
 
 
+WARM_UP_SIZE = 512      # the GI bake that loads (or compiles) each tree's compiled loops first
+
+
+@contextlib.contextmanager
+def baseline_tree(revision: str):
+    """A temporary git worktree of `revision` (removed afterwards), importable as jaxlm with
+    PYTHONPATH=tree: pyproject maps jaxlm.baker to bake/, so jaxlm/baker links there."""
+    root = Path(__file__).resolve().parents[1]
+    tree = Path(tempfile.mkdtemp(prefix="jaxlm-baseline-")) / "tree"
+    subprocess.run(["git", "-C", str(root), "worktree", "add", "--detach", "--quiet", str(tree),
+                    revision], check=True)
+    try:
+        (tree / "jaxlm" / "baker").symlink_to("../bake")
+        yield tree
+    finally:
+        subprocess.run(["git", "-C", str(root), "worktree", "remove", "--force", str(tree)],
+                       check=False)
+        with contextlib.suppress(OSError):
+            tree.parent.rmdir()
+
+
+def run_child(flag: str, size: int, args, tree: Path | None) -> dict | None:
+    """One benchmark child (--child / --gi-child SIZE) in its own process, by this tree's code
+    or (tree) by the baseline worktree's; its figures, None if it failed (stderr printed)."""
+    script = (tree / "benchmarks" / "bake.py") if tree else Path(__file__).resolve()
+    cmd = [sys.executable, str(script), flag, str(size), "--scene", args.scene,
+           "--raw-repeats", str(args.raw_repeats)]
+    if args.threads:
+        cmd += ["--threads", str(args.threads)]
+    if args.out_dir and flag == "--child" and tree is None:
+        cmd += ["--out-dir", args.out_dir]
+    env = dict(os.environ, PYTHONPATH=str(tree)) if tree else None
+    t0 = time.perf_counter()
+    proc = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=tree)
+    label = f"{flag[2:]} {size}" + (" (baseline)" if tree else "")
+    if proc.returncode != 0:
+        print(f"{label}: failed\n{proc.stderr[-3000:]}")
+        return None
+    print(f"{label}: done in {time.perf_counter() - t0:.0f} s; load average "
+          f"{os.getloadavg()[0]:.2f}", flush=True)
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def _median_times(runs: list[dict]) -> dict[str, float]:
+    """Median seconds over benchmark runs of one row: the lighting stage, each lighting pass,
+    the whole bake."""
+    def times(r):
+        passes = r.get("passes") or r["lighting_passes"]
+        return {"lighting stage": r["stages"]["lighting"],
+                **{f"pass {k}": passes[k] for k in ("delta", "sampled", "indirect") if k in passes},
+                "whole bake": sum(r["stages"].values())}
+
+    each = [times(r) for r in runs]
+    return {k: statistics.median(t[k] for t in each) for k in each[0]}
+
+
+def print_old_new(pairs: list[tuple[str, list[dict], list[dict]]]) -> None:
+    """Per benchmark row: the lighting stage, each pass and the whole bake, old against new
+    (medians of each side's runs), and the rays each traced."""
+    print(f"\n{'row':>8} {'time (median)':>16} {'old s':>9} {'new s':>9} {'new/old':>8}  runs old | new")
+    for label, old, new in pairs:
+        a, b = _median_times(old), _median_times(new)
+        for name in a:
+            runs = " ".join(f"{_median_times([r])[name]:.1f}" for r in old) + " | " + " ".join(
+                f"{_median_times([r]).get(name, 0.0):.1f}" for r in new)
+            print(f"{label:>8} {name:>16} {a[name]:>9.2f} {b.get(name, 0.0):>9.2f} "
+                  f"{b.get(name, 0.0) / a[name] if a[name] else 0.0:>8.2f}  {runs}")
+        effects = sorted(set(old[0]["rays"]) | set(new[0]["rays"]))
+        print(f"{label:>8} rays old: " + ", ".join(f"{e} {old[0]['rays'].get(e, 0):,}" for e in effects))
+        print(f"{label:>8} rays new: " + ", ".join(f"{e} {new[0]['rays'].get(e, 0):,}" for e in effects))
+    print("old: the --baseline revision's code, new: this tree's; each row's runs alternated "
+          "old, new, new, old, ... in this run.")
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--sizes", type=int, nargs="+", default=[1024, 3500, 4800],
                         help="direct-only bakes (none: 0)")
     parser.add_argument("--gi-sizes", type=int, nargs="*", default=[],
                         help="whole-level GI bakes (module docstring), e.g. 3500 4800")
-    parser.add_argument("--scene", default=str(MONASTERY_SCENE))
+    parser.add_argument("--scene", default=str(MONASTERY_SCENE), type=lambda p: str(Path(p).resolve()))
     parser.add_argument("--threads", type=int, default=None, help="default: all cores")
     parser.add_argument("--out-dir", help="keep the bakes as OUT_DIR/monastery_<size>.npz")
     parser.add_argument("--raw-repeats", type=int, default=2)
+    parser.add_argument("--baseline", metavar="REV",
+                        help="also bake every size with git revision REV's code, old against new "
+                             "(module docstring)")
+    parser.add_argument("--baseline-repeats", type=int, default=2,
+                        help="with --baseline: bakes of each size per side (default 2)")
     parser.add_argument("--child", type=int, help=argparse.SUPPRESS)
     parser.add_argument("--gi-child", type=int, help=argparse.SUPPRESS)
     args = parser.parse_args()
+    if args.baseline_repeats < 1:
+        parser.error(f"--baseline-repeats must be at least 1, got {args.baseline_repeats}")
     out_for = (lambda s: str(Path(args.out_dir) / f"monastery_{s}.npz")) if args.out_dir else (lambda s: None)
     if args.child:
         print(json.dumps(child(args.child, args.scene, args.threads, out_for(args.child), args.raw_repeats)))
@@ -320,28 +411,34 @@ def main() -> int:
         return 0
     sizes = [s for s in args.sizes if s > 0]
     print(f"bake benchmark: {args.scene}, direct sizes {sizes}, GI sizes {args.gi_sizes}, "
-          f"cores {os.cpu_count()}; load average {os.getloadavg()[0]:.2f}")
-    rows, gi_rows = [], []
-    for flag, size, into in [("--child", s, rows) for s in sizes] + [("--gi-child", s, gi_rows)
-                                                                      for s in args.gi_sizes]:
-        cmd = [sys.executable, __file__, flag, str(size), "--scene", args.scene,
-               "--raw-repeats", str(args.raw_repeats)]
-        if args.threads:
-            cmd += ["--threads", str(args.threads)]
-        if args.out_dir and flag == "--child":
-            cmd += ["--out-dir", args.out_dir]
-        t0 = time.perf_counter()
-        proc = subprocess.run(cmd, capture_output=True, text=True)
-        if proc.returncode != 0:
-            print(f"{flag[2:]} {size}: failed\n{proc.stderr[-3000:]}")
-            return 1
-        into.append(json.loads(proc.stdout.strip().splitlines()[-1]))
-        print(f"{flag[2:]} {size}: done in {time.perf_counter() - t0:.0f} s; load average "
-              f"{os.getloadavg()[0]:.2f}", flush=True)
+          f"cores {os.cpu_count()}; load average {os.getloadavg()[0]:.2f}"
+          + (f"; baseline {args.baseline}" if args.baseline else ""))
+    with contextlib.ExitStack() as stack:
+        trees = [None]
+        if args.baseline:
+            trees = [stack.enter_context(baseline_tree(args.baseline)), None]
+            for tree in trees:                   # not timed: numba's caches of both trees
+                if run_child("--gi-child", WARM_UP_SIZE, args, tree) is None:
+                    return 1
+        rows, gi_rows, pairs = [], [], []
+        order = [trees[(k + 1) // 2 % 2] for k in range(2 * args.baseline_repeats)] if args.baseline else trees
+        for flag, size, into in [("--child", s, rows) for s in sizes] + [("--gi-child", s, gi_rows)
+                                                                          for s in args.gi_sizes]:
+            results = [(tree, run_child(flag, size, args, tree)) for tree in order]
+            if any(r is None for _, r in results):
+                return 1
+            into.append([r for tree, r in results if tree is None][-1])
+            if args.baseline:
+                pairs.append((f"{'GI ' if flag == '--gi-child' else ''}{size}",
+                              [r for tree, r in results if tree is not None],
+                              [r for tree, r in results if tree is None]))
     if rows:
         print_table(rows)
     if gi_rows:
         print_gi_table(gi_rows)
+    if pairs:
+        print_old_new(pairs)
+    print(f"load average at the end {os.getloadavg()[0]:.2f}")
     return 0
 
 

@@ -321,6 +321,15 @@ def _polish(q0, q1, bits, index, limit, target, signed, table, s):
 
 
 @numba.njit(cache=True)
+def _same_pair(a0, a1, b0, b1):
+    """Whether endpoint pairs a0, a1 and b0, b1 int64 (3,) are equal."""
+    for c in range(3):
+        if a0[c] != b0[c] or a1[c] != b1[c]:
+            return False
+    return True
+
+
+@numba.njit(cache=True)
 def _fit_one_region(mode, e0, e1, start, rounds, polish, target, interp, tangent, signed,
                     table, q0, q1, index, s):
     """Mode `mode` (11-14) from continuous endpoints e0, e1 (3,): quantize (into the delta
@@ -345,20 +354,22 @@ def _fit_one_region(mode, e0, e1, start, rounds, polish, target, interp, tangent
         _refit(q0, q1, bits, _W4, index, zeros, 0, target, interp, tangent, signed, table,
                n0, n1)
         _quantize_pair(n0, n1, signed, bits, limit, t0, t1)
-        _palette(t0, t1, signed, bits, _W4, table, pal)
-        err = _pick(pal, pal, zeros, full, target, ti)
-        if err < best:
-            best = err
-            c0[:], c1[:] = n0, n1
-            q0[:], q1[:], index[:] = t0, t1, ti
-        if polish:
-            t0[:], t1[:] = q0, q1
-            _polish(t0, t1, bits, index, limit, target, signed, table, s)
+        if not _same_pair(t0, t1, q0, q1):    # (the same pair would score the same)
             _palette(t0, t1, signed, bits, _W4, table, pal)
             err = _pick(pal, pal, zeros, full, target, ti)
             if err < best:
                 best = err
+                c0[:], c1[:] = n0, n1
                 q0[:], q1[:], index[:] = t0, t1, ti
+        if polish:
+            t0[:], t1[:] = q0, q1
+            _polish(t0, t1, bits, index, limit, target, signed, table, s)
+            if not _same_pair(t0, t1, q0, q1):
+                _palette(t0, t1, signed, bits, _W4, table, pal)
+                err = _pick(pal, pal, zeros, full, target, ti)
+                if err < best:
+                    best = err
+                    q0[:], q1[:], index[:] = t0, t1, ti
     return best
 
 

@@ -42,11 +42,11 @@ SLACKS = dict(delta_slack=0.5, two_region_slack=2.0)
 # axis starts, LS refit and ±1 polish for every one-region mode (of modes 14, 13, 12 only
 # down to the first that holds the mode-11 endpoints unclamped), all modes in the 2 best
 # partitions, two LS rounds each, skipped below 1e-3; blocks still above 0.1 are encoded
-# again with every mode in 6 partitions, all 10 axis starts and more refits (1-3% of the
-# blocks; on the benchmark's 512² lightmaps 15% less squared error for 40% more time, on
-# its HDR images 3% for 10%; its slacks and first-unclamped budgets left its error
-# unchanged on all three data sets). best: the JAX encoder (bc6h_modes): 8 partitions,
-# every mode, refits, optax refinement of mode 11.
+# again with all modes in 6 partitions, all 10 axis starts and more refits (1-3% of the
+# blocks; on the benchmark's 512² lightmaps 15% less squared error for 24% more time, on
+# its HDR images 2.5% for 3%; its slacks and first-unclamped budgets left its error
+# unchanged on the lightmaps and the sky, +0.05% on the HDR images). best: the JAX
+# encoder (bc6h_modes): 8 partitions, every mode, refits, optax refinement of mode 11.
 PRESETS = {
     "fast": ("compiled", dict(modes=FAST_MODES, partitions=1, mode_budget=1, skip_below=3e-3,
                               axis_starts=3, iterations=1, polish=False, rounds=0,

@@ -28,6 +28,8 @@ lobes, another stream), those rays as closest-hit queries for its closest-hit sh
 the rest (next events, sky escapes: occlusion rays from path vertices) occlusion rays leaving
 random texels into their hemisphere, mixed in the pass's proportions. Goals: both passes at >= 60% of their ceiling; 3500²
 (about 6.5 M texels) in <= 4 min and 8 GB, 4800² (about 12 M) in <= 8 min and 12 GB, on 2 cores.
+--scene benchmarks/scenes/monastery_16_lights.json is the same level with 12 more point lights
+(16 delta emitters): what next-event estimation costs per path vertex with many lights.
 
 Old against new (--baseline REV): every size is baked by the code of git revision REV (checked
 out into a temporary git worktree and run there in its own subprocess, so it uses its own

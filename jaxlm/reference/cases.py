@@ -232,8 +232,9 @@ class Case:
 CASES = {
     "cornell-delta": Case(lambda: cornell_delta(resolution=64, bounces=0, denoise=False), DELTA_TOL),
     "yard-delta": Case(lambda: yard(resolution=64, bounces=0, denoise=False), DELTA_TOL),
-    # Mitsuba's path tracer picks one emitter per next-event sample: its indirect light needs
-    # 4x the samples of the baker's (NEE to every emitter) to be as quiet.
+    # Mitsuba's path tracer picks one emitter per next-event sample, with no weighting by the
+    # light's irradiance at the vertex (the baker's bounce vertices weigh by it): its indirect
+    # light gets 4x the baker's samples, so its noise stays below the baker's.
     "cornell-area-bounce": Case(lambda: cornell(resolution=48, bounces=1, **SAMPLED), SAMPLED_TOL,
                                 ref_spp=4096, max_texels=300),
     "yard-sky": Case(lambda: yard([SKY], resolution=48, bounces=0, **SAMPLED), SAMPLED_TOL),

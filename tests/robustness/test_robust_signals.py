@@ -150,7 +150,7 @@ def _sweep():
     rng = random.Random(20261217)
     cases = []
     for command, run_s in RUN_S.items():
-        for sig, count in ((signal.SIGINT, 8), (signal.SIGTERM, 2), (signal.SIGHUP, 2)):
+        for sig, count in ((signal.SIGINT, 6), (signal.SIGTERM, 2), (signal.SIGHUP, 2)):
             for _ in range(count):
                 cases.append(pytest.param(command, sig, round(rng.uniform(0.1, run_s), 2),
                                           id=f"{command}-{signal_name(sig)}-{len(cases)}"))

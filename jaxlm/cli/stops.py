@@ -68,9 +68,14 @@ def _deliver_again(signum: int) -> None:
 
 def _on_unraisable(unraisable) -> None:
     """sys.unraisablehook: a stop raised where Python cannot pass the exception on (a callback
-    from C; frames cannot tell one apart) is delivered again instead of printed and lost."""
-    if _armed and unraisable.exc_type is not None and issubclass(unraisable.exc_type, KeyboardInterrupt):
+    from C; frames cannot tell one apart) is delivered again instead of printed and lost. After
+    a stop, what Python can only report is dropped: the finalizer of an object the stop cut
+    short in its constructor fails (llvmlite's, numba's compiler: "Exception ignored in
+    ObjectRef.__del__ ... AttributeError"), and the run has already said it was interrupted."""
+    if unraisable.exc_type is not None and issubclass(unraisable.exc_type, KeyboardInterrupt) and _armed:
         _deliver_again(received[0] if received else signal.SIGINT)
+        return
+    if received:
         return
     _other_unraisablehook(unraisable)
 

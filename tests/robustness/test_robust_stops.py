@@ -125,3 +125,27 @@ def test_a_stop_inside_a_callback_from_c_is_delivered_again_not_printed(monkeypa
         time.sleep(10 * stops.REDELIVER_S)   # the signal comes again, outside the callback
         pytest.fail("the stop was not delivered again")
     assert reported == [] and stops.exit_code() == 130
+
+
+def test_a_finalizer_failing_after_a_stop_is_not_reported(monkeypatch, armed):
+    """A stop inside llvmlite's constructor of a compiler object left it half-built; its
+    __del__ then failed at exit, 'Exception ignored in ... Traceback' after the run's
+    'interrupted' line (seen under load, `jaxlm optimize` stopped while numba set up)."""
+    import gc
+
+    reported = []
+    monkeypatch.setattr(stops, "_other_unraisablehook", reported.append)
+    stops.install()
+
+    class HalfBuilt:
+        def __del__(self):
+            raise AttributeError("no attribute '_as_parameter_'")
+
+    HalfBuilt()
+    gc.collect()
+    assert len(reported) == 1                          # no stop yet: reported as ever
+    with pytest.raises(KeyboardInterrupt):
+        stops._on_stop_signal(signal.SIGINT, None)
+    HalfBuilt()
+    gc.collect()
+    assert len(reported) == 1 and stops.exit_code() == 130

@@ -133,9 +133,11 @@ def gi_rates(scene, samples, threads: int | None, repeats: int) -> dict:
             **{k: statistics.median(r[k] for r in runs) for k in runs[0]}, "runs": runs}
 
 
-def gi_child(size: int, scene_path: str, threads: int | None, repeats: int) -> dict:
-    """The whole-level GI bake at size² end to end, then its pass rates against their ceilings."""
+def gi_child(size: int, scene_path: str, threads: int | None, repeats: int, out: str | None) -> dict:
+    """The whole-level GI bake at size² end to end (written to `out` when given: a "write"
+    stage, and the peak memory also with it), then its pass rates against their ceilings."""
     from jaxlm.baker.bake import bake_scene
+    from jaxlm.baker.io import write_baked
 
     t0 = time.perf_counter()
     scene = gi_scene(scene_path, size)
@@ -143,10 +145,15 @@ def gi_child(size: int, scene_path: str, threads: int | None, repeats: int) -> d
     result = bake_scene(scene, progress=False, threads=threads, log=None)
     stages = {"load": load_s, **result.timings}
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2 ** 20
+    if out:
+        t0 = time.perf_counter()
+        write_baked(out, result.baked())
+        stages["write"] = time.perf_counter() - t0
     lighting = result.lighting
     return {"size": size, "texels": len(result.texels), "threads": result.threads,
             "rays": result.rays, "stages": stages, "total_s": sum(stages.values()),
             "passes": {k: v for k, v in lighting.timings.items()}, "peak_rss_gb": peak,
+            "peak_rss_with_write_gb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2 ** 20,
             **gi_rates(scene, result.samples, threads, repeats)}
 
 
@@ -308,6 +315,9 @@ def print_gi_table(rows: list[dict]) -> None:
                   f"(goal <= {seconds} s): {'met' if r['total_s'] <= seconds else 'NOT met'}; "
                   f"peak {r['peak_rss_gb']:.2f} GB (goal <= {gb} GB): "
                   f"{'met' if r['peak_rss_gb'] <= gb else 'NOT met'}")
+        if "write" in r["stages"]:
+            print(f"GI {r['size']}: the bake written in {r['stages']['write']:.1f} s (in the total); "
+                  f"peak with the write {r['peak_rss_with_write_gb']:.2f} GB")
 
 
 WARM_UP_SIZE = 512      # the GI bake that loads (or compiles) each tree's compiled loops first
@@ -339,7 +349,7 @@ def run_child(flag: str, size: int, args, tree: Path | None) -> dict | None:
            "--raw-repeats", str(args.raw_repeats)]
     if args.threads:
         cmd += ["--threads", str(args.threads)]
-    if args.out_dir and flag == "--child" and tree is None:
+    if args.out_dir and tree is None:
         cmd += ["--out-dir", args.out_dir]
     env = dict(os.environ, PYTHONPATH=str(tree)) if tree else None
     t0 = time.perf_counter()
@@ -392,7 +402,8 @@ def main() -> int:
                         help="whole-level GI bakes (module docstring), e.g. 3500 4800")
     parser.add_argument("--scene", default=str(MONASTERY_SCENE), type=lambda p: str(Path(p).resolve()))
     parser.add_argument("--threads", type=int, default=None, help="default: all cores")
-    parser.add_argument("--out-dir", help="keep the bakes as OUT_DIR/monastery_<size>.npz")
+    parser.add_argument("--out-dir", help="keep the bakes as OUT_DIR/monastery_<size>.npz "
+                        "(GI: monastery_gi_<size>.npz, written as a timed stage)")
     parser.add_argument("--raw-repeats", type=int, default=2)
     parser.add_argument("--baseline", metavar="REV",
                         help="also bake every size with git revision REV's code, old against new "
@@ -404,12 +415,14 @@ def main() -> int:
     args = parser.parse_args()
     if args.baseline_repeats < 1:
         parser.error(f"--baseline-repeats must be at least 1, got {args.baseline_repeats}")
-    out_for = (lambda s: str(Path(args.out_dir) / f"monastery_{s}.npz")) if args.out_dir else (lambda s: None)
+    out_for = ((lambda s, kind="": str(Path(args.out_dir) / f"monastery_{kind}{s}.npz")) if args.out_dir
+               else (lambda s, kind="": None))
     if args.child:
         print(json.dumps(child(args.child, args.scene, args.threads, out_for(args.child), args.raw_repeats)))
         return 0
     if args.gi_child:
-        print(json.dumps(gi_child(args.gi_child, args.scene, args.threads, args.raw_repeats)))
+        print(json.dumps(gi_child(args.gi_child, args.scene, args.threads, args.raw_repeats,
+                                  out_for(args.gi_child, "gi_"))))
         return 0
     sizes = [s for s in args.sizes if s > 0]
     print(f"bake benchmark: {args.scene}, direct sizes {sizes}, GI sizes {args.gi_sizes}, "

@@ -65,6 +65,7 @@ with the atlas is its output and the per-texel noise report (~0.2 kB a texel).
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from types import SimpleNamespace
@@ -456,16 +457,6 @@ def map_stderr(variance: np.ndarray) -> np.ndarray:
     return se.reshape(len(se), -1, 3).sum(axis=2)
 
 
-def map_level(level: np.ndarray) -> np.ndarray:
-    """(N, 8) float64 RGB sum of each colour map (as in `map_stderr`) of level (N, 30)."""
-    return np.asarray(level, np.float64)[:, COLOUR_CHANNELS].reshape(len(level), -1, 3).sum(axis=2)
-
-
-def relative(se: np.ndarray, total: np.ndarray) -> np.ndarray:
-    """se / total, both (N, 8) float64; 0 where both are 0, inf where only se is."""
-    return np.divide(se, total, out=np.where(se > 0, np.inf, 0.0), where=total > 0)
-
-
 def basis_tangents(basis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The tangential unit parts u (N, 3, 3) of orthonormal RNM bases (N, 3, 3) (b_k = n/√3 +
     √(2/3) u_k, Σ u_k = 0) and their normal n = Σ b_k / √3 (N, 3), float64."""
@@ -478,14 +469,43 @@ def basis_free(b: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The three b maps (N, 3 lobes, 3 RGB) as a level s = mean_k b_k (N, 3 RGB) and a world
     tangent vector g = (2/3) Σ_k b_k u_k (N, 3 RGB, 3 xyz), so that b_k = s + g·u_k exactly: a
     form that does not turn with the basis (u: `basis_tangents`). float64."""
-    return b.mean(axis=1), (2.0 / 3.0) * np.einsum("nkc,nkx->ncx", b, u)
+    b, u = np.ascontiguousarray(b, np.float64), np.ascontiguousarray(u, np.float64)
+    g = np.empty((len(b), 3, 3))
+    _basis_free(b, u, g)
+    return b.mean(axis=1), g
 
 
 def basis_bound(s: np.ndarray, g: np.ndarray, u: np.ndarray, n: np.ndarray) -> np.ndarray:
     """`basis_free` undone at a texel's own basis (u, n: `basis_tangents`), g first projected
     onto its tangent plane: (N, 3 lobes, 3 RGB) float64."""
-    g = g - np.einsum("ncx,nx->nc", g, n)[..., None] * n[:, None, :]
-    return s[:, None, :] + np.einsum("ncx,nkx->nkc", g, u)
+    out = np.empty((len(s), 3, 3))
+    _basis_bound(np.ascontiguousarray(s, np.float64), np.ascontiguousarray(g, np.float64),
+                 np.ascontiguousarray(u, np.float64), np.ascontiguousarray(n, np.float64), out)
+    return out
+
+
+# `basis_free` and `basis_bound`'s sums as compiled loops (numpy's einsum on 3x3 blocks took
+# ~1.5 s per million texels, about a quarter of the denoiser); the same order of additions
+@numba.njit(parallel=True, nogil=True, cache=True)
+def _basis_free(b, u, g):
+    """g[i, c, x] = (2/3) Σ_k b[i, k, c] u[i, k, x]; all (N, 3, 3) float64."""
+    for i in numba.prange(b.shape[0]):
+        for c in range(3):
+            for x in range(3):
+                g[i, c, x] = (2.0 / 3.0) * ((b[i, 0, c] * u[i, 0, x] + b[i, 1, c] * u[i, 1, x])
+                                            + b[i, 2, c] * u[i, 2, x])
+
+
+@numba.njit(parallel=True, nogil=True, cache=True)
+def _basis_bound(s, g, u, n, out):
+    """out[i, k, c] = s[i, c] + Σ_x (g[i, c, x] - (g[i, c] · n[i]) n[i, x]) u[i, k, x]; s, n
+    (N, 3), g, u, out (N, 3, 3) float64."""
+    for i in numba.prange(s.shape[0]):
+        for c in range(3):
+            along = (g[i, c, 0] * n[i, 0] + g[i, c, 1] * n[i, 1]) + g[i, c, 2] * n[i, 2]
+            t0, t1, t2 = g[i, c, 0] - along * n[i, 0], g[i, c, 1] - along * n[i, 1], g[i, c, 2] - along * n[i, 2]
+            for k in range(3):
+                out[i, k, c] = s[i, c] + ((t0 * u[i, k, 0] + t1 * u[i, k, 1]) + t2 * u[i, k, 2])
 
 
 def distinct_configs(stochastic: np.ndarray) -> list[str]:
@@ -549,28 +569,76 @@ def _smooth_stochastic(stochastic: np.ndarray, map_var: np.ndarray, samples, cha
     return out, out_var
 
 
+# Per config, the first channel of its dom map's 3 and of its dir's 3 (the finishing kernels'
+# view of jaxlm.contracts.channels)
+DOM_START = np.array([map_columns(c, "dom").start for c in CONFIGS])
+DIR_START = np.array([map_columns(c, "dir").start for c in CONFIGS])
+
+
 def clamp_to_noise(denoised: np.ndarray, noisy: np.ndarray, variance: np.ndarray,
                    k: float = CLAMP_SE) -> np.ndarray:
     """The colour channels of denoised (N, 30) float32 clamped to noisy ± k·sqrt(variance) and
-    to >= 0 (noisy, variance: (N, 30)); the dir channels as they are. Returns float32 (N, 30)."""
-    out = denoised.copy()
-    x = noisy[:, COLOUR_CHANNELS].astype(np.float64)
-    reach = k * np.sqrt(np.asarray(variance, np.float64)[:, COLOUR_CHANNELS])
-    out[:, COLOUR_CHANNELS] = np.clip(denoised[:, COLOUR_CHANNELS], np.maximum(x - reach, 0.0), x + reach)
+    to >= 0 (noisy, variance: (N, 30)), in float64; the dir channels as they are. Returns float32
+    (N, 30)."""
+    out = np.array(denoised, np.float32)
+    _clamp(out, np.ascontiguousarray(noisy), np.ascontiguousarray(variance), COLOUR_CHANNELS, float(k))
     return out
 
 
-def _keep_quiet(denoised: np.ndarray, noisy: np.ndarray, quiet: np.ndarray) -> np.ndarray:
-    """denoised (N, 30) float32 with the maps that are quiet (N, 8) bool (maps as in `map_stderr`)
-    back at their noisy values (N, 30), and with a quiet dom map its config's dir too."""
-    out = denoised.copy()
-    colour = out[:, COLOUR_CHANNELS].reshape(len(out), -1, 3)
-    colour[quiet] = noisy[:, COLOUR_CHANNELS].reshape(len(out), -1, 3)[quiet]
-    out[:, COLOUR_CHANNELS] = colour.reshape(len(out), -1)
-    for ci, c in enumerate(CONFIGS):
-        keep = quiet[:, 4 * ci]
-        out[keep, map_columns(c, "dir")] = noisy[keep, map_columns(c, "dir")]
-    return out
+@numba.njit(parallel=True, nogil=True, cache=True)
+def _clamp(out, noisy, variance, colour, k):
+    """`clamp_to_noise` in place on out (N, 30) float32; colour: the colour channels (24,)."""
+    for i in numba.prange(out.shape[0]):
+        for c in colour:
+            x = np.float64(noisy[i, c])
+            reach = k * math.sqrt(np.float64(variance[i, c]))
+            out[i, c] = min(max(np.float64(out[i, c]), max(x - reach, 0.0)), x + reach)
+
+
+@numba.njit(nogil=True, cache=True, inline="always")
+def _relative(se, total):
+    """se / total; 0 where both are 0, inf where only se is."""
+    if total > 0.0:
+        return se / total
+    return math.inf if se > 0.0 else 0.0
+
+
+@numba.njit(parallel=True, nogil=True, cache=True)
+def _finish(denoised, noisy, delta, map_se, carried, dark, noise_target, colour, dom_start,
+            dir_start, before, after, quiet, lit):
+    """The per-texel end of a band (`_denoise_band`), in place on denoised (k, 30) float32:
+    each colour map (colour (24,): map m is channels colour[3m:3m + 3]) whose relative standard
+    error map_se / level is at or below noise_target is set back to noisy, with a quiet dom
+    map its config's dir too (dom_start, dir_start (C,): their first channels); a dark texel
+    (dark (k,) bool) gets noisy whole; a colour channel that noisy has at 0 stays 0. level: the
+    RGB sum of each map of delta + noisy (float64). Writes before, after (k, 8) float64 (after:
+    sqrt(carried) relative, or before where quiet), quiet and lit (level > 0) (k, 8) bool."""
+    n_maps = colour.shape[0] // 3
+    for i in numba.prange(denoised.shape[0]):
+        for m in range(n_maps):
+            a, b, c = colour[3 * m], colour[3 * m + 1], colour[3 * m + 2]
+            level = ((np.float64(delta[i, a]) + np.float64(noisy[i, a]))
+                     + (np.float64(delta[i, b]) + np.float64(noisy[i, b])))
+            level = level + (np.float64(delta[i, c]) + np.float64(noisy[i, c]))
+            rel = _relative(map_se[i, m], level)
+            before[i, m] = rel
+            quiet[i, m] = rel <= noise_target
+            lit[i, m] = level > 0.0
+            after[i, m] = rel if quiet[i, m] else _relative(math.sqrt(np.float64(carried[i, m])), level)
+            if quiet[i, m]:
+                for ch in (a, b, c):
+                    denoised[i, ch] = noisy[i, ch]
+        for ci in range(dom_start.shape[0]):
+            for m in range(n_maps):
+                if colour[3 * m] == dom_start[ci] and quiet[i, m]:
+                    for ch in range(dir_start[ci], dir_start[ci] + 3):
+                        denoised[i, ch] = noisy[i, ch]
+        if dark[i]:
+            for ch in range(denoised.shape[1]):
+                denoised[i, ch] = noisy[i, ch]
+        for ch in colour:
+            if noisy[i, ch] == 0.0:
+                denoised[i, ch] = 0.0
 
 
 REL_SE_CAP = 1e6   # relative standard errors above this are reported as this
@@ -758,18 +826,15 @@ def _denoise_band(job: _Job, idx: np.ndarray, row0: int, rows: int, core: np.nda
     denoised = clamp_to_noise(denoised, stochastic, variance)
     job.timings["clamp"] += time.perf_counter() - t1
     delta = lighting.delta[idx[core]]
-    level = map_level(delta.astype(np.float64) + stochastic)   # the texel's light
-    before = relative(map_se, level)
-    quiet = before <= job.noise_target
-    denoised = _keep_quiet(denoised, stochastic, quiet)
+    k = len(denoised)
+    before, after = np.empty((k, 8)), np.empty((k, 8))
+    quiet, lit = np.empty((k, 8), bool), np.empty((k, 8), bool)
     # a texel that none of its samples' sampled light reached (under a box, inside a wall)
     # stays black: OIDN would lend it its neighbours' light (on the Cornell box, 162 of 168
     # such texels at 4096 samples). So does each colour channel none of its samples reached:
     # the pooled variance and the basis-free average would lend light to a lobe that faces
     # away from it (curved Mitsuba case at 64 samples: a b0 that Mitsuba and every round see
     # as 0 came out at 3% of the mean)
-    denoised[dark] = stochastic[dark]
-    unlit = stochastic[:, COLOUR_CHANNELS] == 0
-    denoised[:, COLOUR_CHANNELS] = np.where(unlit, 0.0, denoised[:, COLOUR_CHANNELS])
-    after = np.where(quiet, before, relative(np.sqrt(carried.astype(np.float64)), level))
-    return combine(delta, denoised), before, after, quiet, level > 0
+    _finish(denoised, stochastic, delta, map_se, np.ascontiguousarray(carried), dark, job.noise_target,
+            COLOUR_CHANNELS, DOM_START, DIR_START, before, after, quiet, lit)
+    return combine(delta, denoised), before, after, quiet, lit

@@ -49,6 +49,21 @@ def test_denoised_values_stay_within_their_noise_and_quiet_maps_are_kept():
     assert np.all(quiet.noise.kept == 1.0) and np.all(noisy.noise.kept == 0.0)
 
 
+def test_the_clamp_keeps_colour_within_k_standard_errors_and_dir_as_it_is():
+    rng = np.random.default_rng(3)
+    noisy = rng.random((500, 30), dtype=np.float32)
+    denoised = (noisy + rng.normal(0, 0.3, noisy.shape)).astype(np.float32)
+    variance = (rng.random((500, 30)) * 0.01).astype(np.float32)
+    variance[::7] = np.inf                                   # unknown noise: only >= 0 holds
+    out = dn.clamp_to_noise(denoised, noisy, variance)
+    x, reach = noisy[:, COLOUR].astype(np.float64), 2.0 * np.sqrt(variance[:, COLOUR].astype(np.float64))
+    expected = np.clip(denoised[:, COLOUR], np.maximum(x - reach, 0.0), x + reach).astype(np.float32)
+    assert np.array_equal(out[:, COLOUR], expected)
+    direction = [c for c in range(30) if c not in COLOUR]
+    assert np.array_equal(out[:, direction], denoised[:, direction])
+    assert out.dtype == np.float32 and not np.shares_memory(out, denoised)
+
+
 def test_the_bake_reports_its_noise_and_gives_the_same_bytes_on_any_thread_count():
     threads = numba.get_num_threads()
     try:

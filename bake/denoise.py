@@ -273,7 +273,10 @@ def _tap(lut, xy, width, height, i, dx, dy, dark, chart):
     return j
 
 
-@numba.njit(parallel=True, cache=True)
+SCRATCH_TEXELS = 1024   # texels per task of the compiled filters: each task allocates its sums once
+
+
+@numba.njit(parallel=True, nogil=True, cache=True)
 def _atrous_level(values, var, n_guide, normal, basis, chart, dark, lut, xy, width, step, sigma,
                   power, noise_stop, out, var_out):
     """One a-trous level: out[i] = the normalised weighted mean of values over the 5x5 taps
@@ -284,78 +287,86 @@ def _atrous_level(values, var, n_guide, normal, basis, chart, dark, lut, xy, wid
     another chart count 0. Texel order and sums are fixed: the same bytes on any thread count."""
     n, c = values.shape
     height = lut.shape[0] // width
+    guide = np.empty((n, n_guide), values.dtype)   # each guide map's RGB sum, once per texel
     for i in numba.prange(n):
-        if dark[i]:
-            for k in range(c):
-                out[i, k] = values[i, k]
-            for m in range(n_guide):
-                var_out[i, m] = var[i, m]
-            continue
-        acc = np.zeros(c)
-        acc_var = np.zeros(n_guide)
-        total = 0.0
-        for dy in range(-2, 3):
-            for dx in range(-2, 3):
-                j = _tap(lut, xy, width, height, i, dx * step, dy * step, dark, chart)
-                if j < 0:
-                    continue
-                cos = _alike(normal, basis, i, j)
-                if cos <= 0.0:
-                    continue
-                worst = 0.0
-                for m in range(n_guide):
-                    gi = values[i, 3 * m] + values[i, 3 * m + 1] + values[i, 3 * m + 2]
-                    gj = values[j, 3 * m] + values[j, 3 * m + 1] + values[j, 3 * m + 2]
-                    spread = var[i, m] + var[j, m]
-                    if not spread < np.inf:          # noise unknown: the relative stop
-                        if gi + gj > 0.0:
-                            r = 2.0 * (gi - gj) / (sigma * (gi + gj))
-                            worst = max(worst, r * r)
-                    elif gi != gj:
-                        worst = max(worst, (gi - gj) ** 2 / (noise_stop ** 2 * spread)
-                                    if spread > 0.0 else np.inf)
-                w = _B3[dx + 2] * _B3[dy + 2] * cos ** power * np.exp(-0.5 * worst)
-                if w <= 0.0:
-                    continue
-                total += w
-                for k in range(c):
-                    acc[k] += w * values[j, k]
-                for m in range(n_guide):
-                    acc_var[m] += w * w * var[j, m]
-        for k in range(c):
-            out[i, k] = acc[k] / total
         for m in range(n_guide):
-            var_out[i, m] = acc_var[m] / (total * total)
+            guide[i, m] = values[i, 3 * m] + values[i, 3 * m + 1] + values[i, 3 * m + 2]
+    for task in numba.prange((n + SCRATCH_TEXELS - 1) // SCRATCH_TEXELS):
+        acc = np.empty(c)
+        acc_var = np.empty(n_guide)
+        for i in range(task * SCRATCH_TEXELS, min(n, (task + 1) * SCRATCH_TEXELS)):
+            if dark[i]:
+                for k in range(c):
+                    out[i, k] = values[i, k]
+                for m in range(n_guide):
+                    var_out[i, m] = var[i, m]
+                continue
+            acc[:] = 0.0
+            acc_var[:] = 0.0
+            total = 0.0
+            for dy in range(-2, 3):
+                for dx in range(-2, 3):
+                    j = _tap(lut, xy, width, height, i, dx * step, dy * step, dark, chart)
+                    if j < 0:
+                        continue
+                    cos = _alike(normal, basis, i, j)
+                    if cos <= 0.0:
+                        continue
+                    worst = 0.0
+                    for m in range(n_guide):
+                        gi, gj = guide[i, m], guide[j, m]
+                        spread = var[i, m] + var[j, m]
+                        if not spread < np.inf:          # noise unknown: the relative stop
+                            if gi + gj > 0.0:
+                                r = 2.0 * (gi - gj) / (sigma * (gi + gj))
+                                worst = max(worst, r * r)
+                        elif gi != gj:
+                            worst = max(worst, (gi - gj) ** 2 / (noise_stop ** 2 * spread)
+                                        if spread > 0.0 else np.inf)
+                    w = _B3[dx + 2] * _B3[dy + 2] * cos ** power * np.exp(-0.5 * worst)
+                    if w <= 0.0:
+                        continue
+                    total += w
+                    for k in range(c):
+                        acc[k] += w * values[j, k]
+                    for m in range(n_guide):
+                        acc_var[m] += w * w * var[j, m]
+            for k in range(c):
+                out[i, k] = acc[k] / total
+            for m in range(n_guide):
+                var_out[i, m] = acc_var[m] / (total * total)
 
 
-@numba.njit(parallel=True, cache=True)
+@numba.njit(parallel=True, nogil=True, cache=True)
 def _pool_level(var, normal, basis, chart, dark, lut, xy, width, power, out):
     """out[i] = the weighted mean of var (N, C) over the 5x5 texels around texel i, each weighted
     by the B3 spline and (`_alike`)^power; taps off the atlas, empty, dark or in another chart
     count 0, and dark texels keep their own. Fixed order: the same bytes on any thread count."""
     n, c = var.shape
     height = lut.shape[0] // width
-    for i in numba.prange(n):
-        if dark[i]:
-            for k in range(c):
-                out[i, k] = var[i, k]
-            continue
-        acc = np.zeros(c)
-        total = 0.0
-        for dy in range(-2, 3):
-            for dx in range(-2, 3):
-                j = _tap(lut, xy, width, height, i, dx, dy, dark, chart)
-                if j < 0:
-                    continue
-                cos = _alike(normal, basis, i, j)
-                if cos <= 0.0:
-                    continue
-                w = _B3[dx + 2] * _B3[dy + 2] * cos ** power
-                total += w
+    for task in numba.prange((n + SCRATCH_TEXELS - 1) // SCRATCH_TEXELS):
+        acc = np.empty(c)
+        for i in range(task * SCRATCH_TEXELS, min(n, (task + 1) * SCRATCH_TEXELS)):
+            if dark[i]:
                 for k in range(c):
-                    acc[k] += w * var[j, k]
-        for k in range(c):
-            out[i, k] = acc[k] / total
+                    out[i, k] = var[i, k]
+                continue
+            acc[:] = 0.0
+            total = 0.0
+            for dy in range(-2, 3):
+                for dx in range(-2, 3):
+                    j = _tap(lut, xy, width, height, i, dx, dy, dark, chart)
+                    if j < 0:
+                        continue
+                    cos = _alike(normal, basis, i, j)
+                    if cos <= 0.0:
+                        continue
+                    w = _B3[dx + 2] * _B3[dy + 2] * cos ** power
+                    total += w
+                    for k in range(c):
+                        acc[k] += w * var[j, k]
+            for k in range(c):
+                out[i, k] = acc[k] / total
 
 
 def _atlas_lut(xy: np.ndarray, atlas_size) -> np.ndarray:

@@ -133,27 +133,38 @@ def gi_rates(scene, samples, threads: int | None, repeats: int) -> dict:
             **{k: statistics.median(r[k] for r in runs) for k in runs[0]}, "runs": runs}
 
 
+def peak_rss_gb() -> float:
+    """This process's peak resident memory so far, GB."""
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2 ** 20
+
+
+def write_stage(result, out: str | None, stages: dict) -> None:
+    """Write a bake's baked.npz to `out` (if given), timed as stages["write"]."""
+    from jaxlm.baker.io import write_baked
+
+    if out:
+        t0 = time.perf_counter()
+        write_baked(out, result.baked())
+        stages["write"] = time.perf_counter() - t0
+
+
 def gi_child(size: int, scene_path: str, threads: int | None, repeats: int, out: str | None) -> dict:
     """The whole-level GI bake at size² end to end (written to `out` when given: a "write"
     stage, and the peak memory also with it), then its pass rates against their ceilings."""
     from jaxlm.baker.bake import bake_scene
-    from jaxlm.baker.io import write_baked
 
     t0 = time.perf_counter()
     scene = gi_scene(scene_path, size)
     load_s = time.perf_counter() - t0
     result = bake_scene(scene, progress=False, threads=threads, log=None)
     stages = {"load": load_s, **result.timings}
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2 ** 20
-    if out:
-        t0 = time.perf_counter()
-        write_baked(out, result.baked())
-        stages["write"] = time.perf_counter() - t0
+    peak = peak_rss_gb()
+    write_stage(result, out, stages)
     lighting = result.lighting
     return {"size": size, "texels": len(result.texels), "threads": result.threads,
             "rays": result.rays, "stages": stages, "total_s": sum(stages.values()),
             "passes": {k: v for k, v in lighting.timings.items()}, "peak_rss_gb": peak,
-            "peak_rss_with_write_gb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2 ** 20,
+            "peak_rss_with_write_gb": peak_rss_gb(),
             **gi_rates(scene, result.samples, threads, repeats)}
 
 
@@ -188,7 +199,6 @@ def bake_ray_rate(tracer, scene, samples, total_rays: int, max_rays: int = 4_000
 def child(size: int, scene_path: str, threads: int | None, out: str | None, raw_repeats: int) -> dict:
     """Bake one size in this process; returns the figures as a dict."""
     from jaxlm.baker.bake import bake_scene
-    from jaxlm.baker.io import write_baked
     from jaxlm.baker.scene import load_scene, with_settings
     from jaxlm.baker.trace import Tracer, raw_ray_rate
 
@@ -200,10 +210,7 @@ def child(size: int, scene_path: str, threads: int | None, out: str | None, raw_
     raw = [raw_ray_rate(tracer, seed=i) for i in range(raw_repeats)]
     result = bake_scene(scene, progress=False, threads=threads, log=None)
     stages = {"load": load_s, **result.timings}
-    if out:
-        t0 = time.perf_counter()
-        write_baked(out, result.baked())
-        stages["write"] = time.perf_counter() - t0
+    write_stage(result, out, stages)
     raw += [raw_ray_rate(tracer, seed=raw_repeats + i) for i in range(raw_repeats)]
     # the same random rays in jaxlm.baker.embree's packets of 8 (what the direct pass traces with)
     packets = [raw_ray_rate(tracer, seed=i, packets=True) for i in range(raw_repeats)]
@@ -225,7 +232,7 @@ def child(size: int, scene_path: str, threads: int | None, out: str | None, raw_
         "raw_packet_rays_per_s": statistics.median(packets),
         "raw_surface_rays_per_s": statistics.median(surface), "raw_surface_runs": surface,
         "bake_rays_bare_per_s": statistics.median(bare), "bake_rays_bare_runs": bare,
-        "peak_rss_gb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2 ** 20,
+        "peak_rss_gb": peak_rss_gb(),
     }
 
 

@@ -580,9 +580,9 @@ def _smooth_stochastic(stochastic: np.ndarray, map_var: np.ndarray, samples, cha
     return out, out_var
 
 
-# Per config, the first channel of its dom map's 3 and of its dir's 3 (the finishing kernels'
-# view of jaxlm.contracts.channels)
-DOM_START = np.array([map_columns(c, "dom").start for c in CONFIGS])
+# Per config, its dom map's index among the colour maps (`map_stderr`'s order) and the first of
+# its dir channels (the finishing kernel's view of jaxlm.contracts.channels)
+DOM_MAP = np.array([list(COLOUR_CHANNELS[::3]).index(map_columns(c, "dom").start) for c in CONFIGS])
 DIR_START = np.array([map_columns(c, "dir").start for c in CONFIGS])
 
 
@@ -615,14 +615,14 @@ def _relative(se, total):
 
 
 @numba.njit(parallel=True, nogil=True, cache=True)
-def _finish(denoised, noisy, delta, map_se, carried, dark, noise_target, colour, dom_start,
+def _finish(denoised, noisy, delta, map_se, carried, dark, noise_target, colour, dom_map,
             dir_start, before, after, quiet, lit):
     """The per-texel end of a band (`_denoise_band`), in place on denoised (k, 30) float32:
     each colour map (colour (24,): map m is channels colour[3m:3m + 3]) whose relative standard
     error map_se / level is at or below noise_target is set back to noisy, with a quiet dom
-    map its config's dir too (dom_start, dir_start (C,): their first channels); a dark texel
-    (dark (k,) bool) gets noisy whole; a colour channel that noisy has at 0 stays 0. level: the
-    RGB sum of each map of delta + noisy (float64). Writes before, after (k, 8) float64 (after:
+    map its config's dir too (dom_map (C,): its index among the maps, dir_start (C,): the first
+    dir channel); a dark texel (dark (k,) bool) gets noisy whole; a colour channel that noisy
+    has at 0 stays 0. level: the RGB sum of each map of delta + noisy (float64). Writes before, after (k, 8) float64 (after:
     sqrt(carried) relative, or before where quiet), quiet and lit (level > 0) (k, 8) bool."""
     n_maps = colour.shape[0] // 3
     for i in numba.prange(denoised.shape[0]):
@@ -639,11 +639,10 @@ def _finish(denoised, noisy, delta, map_se, carried, dark, noise_target, colour,
             if quiet[i, m]:
                 for ch in (a, b, c):
                     denoised[i, ch] = noisy[i, ch]
-        for ci in range(dom_start.shape[0]):
-            for m in range(n_maps):
-                if colour[3 * m] == dom_start[ci] and quiet[i, m]:
-                    for ch in range(dir_start[ci], dir_start[ci] + 3):
-                        denoised[i, ch] = noisy[i, ch]
+        for ci in range(dom_map.shape[0]):
+            if quiet[i, dom_map[ci]]:
+                for ch in range(dir_start[ci], dir_start[ci] + 3):
+                    denoised[i, ch] = noisy[i, ch]
         if dark[i]:
             for ch in range(denoised.shape[1]):
                 denoised[i, ch] = noisy[i, ch]
@@ -847,5 +846,5 @@ def _denoise_band(job: _Job, idx: np.ndarray, row0: int, rows: int, core: np.nda
     # away from it (curved Mitsuba case at 64 samples: a b0 that Mitsuba and every round see
     # as 0 came out at 3% of the mean)
     _finish(denoised, stochastic, delta, map_se, np.ascontiguousarray(carried), dark, job.noise_target,
-            COLOUR_CHANNELS, DOM_START, DIR_START, before, after, quiet, lit)
+            COLOUR_CHANNELS, DOM_MAP, DIR_START, before, after, quiet, lit)
     return combine(delta, denoised), before, after, quiet, lit

@@ -372,11 +372,12 @@ def run_child(flag: str, size: int, args, tree: Path | None) -> dict | None:
 
 def _median_times(runs: list[dict]) -> dict[str, float]:
     """Median seconds over benchmark runs of one row: the lighting stage, each lighting pass,
-    the whole bake."""
+    the denoiser (where the row denoises), the whole bake."""
     def times(r):
         passes = r.get("passes") or r["lighting_passes"]
         return {"lighting stage": r["stages"]["lighting"],
                 **{f"pass {k}": passes[k] for k in ("delta", "sampled", "indirect") if k in passes},
+                **({"denoise stage": r["stages"]["denoise"]} if "denoise" in r["stages"] else {}),
                 "whole bake": sum(r["stages"].values())}
 
     each = [times(r) for r in runs]
@@ -384,8 +385,8 @@ def _median_times(runs: list[dict]) -> dict[str, float]:
 
 
 def print_old_new(pairs: list[tuple[str, list[dict], list[dict]]]) -> None:
-    """Per benchmark row: the lighting stage, each pass and the whole bake, old against new
-    (medians of each side's runs), and the rays each traced."""
+    """Per benchmark row: the lighting stage, each pass, the denoiser and the whole bake, old
+    against new (medians of each side's runs), and the rays each traced."""
     print(f"\n{'row':>8} {'time (median)':>16} {'old s':>9} {'new s':>9} {'new/old':>8}  runs old | new")
     for label, old, new in pairs:
         a, b = _median_times(old), _median_times(new)

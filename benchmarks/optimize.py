@@ -101,7 +101,8 @@ def print_layouts(name: str, rows: list[dict]) -> None:
     if auto is not None:
         c = auto["report"]["choice"]
         print(f"auto chose {c['chosen']} ({c['rule']}, resident: {c['resident']}); candidates: "
-              + ", ".join(f"{k['name']} {k['total_' + c['resident']]:,}" for k in c["candidates"]))
+              + ", ".join(f"{k['name']} {k['total_' + c['resident']]:,}" if k["merged"] else f"{k['name']} not merged"
+                         for k in c["candidates"]))
     opt = next((r for r in rows if r["layout"] == "optimized"), None)
     if auto is not None and auto["report"]["N"] >= 10_000_000:
         print(f"goal 12 M texels <= 300 s and <= 8 GB (default, auto): "

@@ -30,8 +30,8 @@ Layouts:
   per texel instead of 32.
 
 The choice (layout "auto", the default; `choose`): identity, blocks and optimized at eps
-CHOICE_EPS (or the eps given) are merged and their bytes predicted exactly from the merge
-(`packed_bytes`); then, for the residency asked ("one" config resident by default, or
+CHOICE_EPS (or the eps given) are merged, as far as the rule needs, and their bytes predicted
+exactly from the merge (`packed_bytes`); then, for the residency asked ("one" config resident by default, or
 "both"), the fewest bytes within max_error, the least shaded error within a byte budget,
 or by default the least shaded error x bytes within identity's bytes, the worst map within
 BALANCE x the mean (or identity's own ratio). The atlas size follows from layout and eps: a reduced-resolution
@@ -505,12 +505,14 @@ def _loses(report: dict, identity: dict) -> bool:
 # --------------------------------------------------------------------------- the choice
 @dataclass
 class Candidate:
-    """One layout at one eps for `choose`: the bytes it will take (`packed_bytes`) and, once
-    encoded, its Optimized."""
+    """One layout at one eps for `choose`: the bytes it will take (`packed_bytes`; None where
+    it was not merged), its merge while it waits to be encoded ((Merged, BlockSharing or None,
+    seconds), `_optimize`'s `merge`) and, once encoded, its Optimized."""
 
     layout: str
     eps: float
-    bytes: dict
+    bytes: dict | None = None
+    merge: tuple | None = None
     optimized: Optimized | None = None
 
     @property
@@ -539,9 +541,11 @@ def packed_bytes(baked: Baked, layout: str, merged: Merged, sharing: BlockSharin
 
 def choose(baked: Baked, *, eps_grid, budget: int | None, resident: str, max_error: float | None,
            log, on_stage, **options) -> Optimized:
-    """Layout "auto" of `optimize`: identity and CHOICE_LAYOUTS at every eps of eps_grid are
-    merged, their bytes with `resident` configs resident known from that (`packed_bytes`); the
-    candidates within the byte limit are encoded as the rule needs:
+    """Layout "auto" of `optimize`: identity and CHOICE_LAYOUTS at the eps of eps_grid are
+    merged, their bytes with `resident` configs resident known from that (`packed_bytes`) —
+    every eps for max_error, else per layout from the finest eps up to the first that fits (the
+    only one the rule can take) — and the candidates within the byte limit are encoded as the
+    rule needs, from the merge already made:
     - max_error: the fewest bytes whose shaded error is within it, trying the fitting
       candidates in order of bytes (finer eps first on ties) until one does;
     - a budget alone: the least shaded error within it, per layout its finest fitting eps;
@@ -552,26 +556,41 @@ def choose(baked: Baked, *, eps_grid, budget: int | None, resident: str, max_err
     nothing fits or meets the bound."""
     key = f"total_{resident}"
 
-    def candidate(layout: str, eps: float) -> Candidate:
-        merge = _merge_stage(baked, Stages(), layout=layout, eps=eps, **options)
-        # Only the bytes are kept: nine merges of 12 M texels would not fit in memory together;
-        # the few candidates encoded merge again (the same seed gives the same merge).
-        return Candidate(layout, eps, packed_bytes(baked, layout, *merge))
+    def measure(c: Candidate, keep: bool) -> Candidate:
+        stages = Stages(on_stage=on_stage)
+        merge = _merge_stage(baked, stages, layout=c.layout, eps=c.eps, **options)
+        c.bytes = packed_bytes(baked, c.layout, *merge)
+        # Only a merge that will be encoded is kept: nine merges of 12 M texels would not fit in
+        # memory together; max_error's candidates merge again (the same seed gives the same merge).
+        c.merge = (*merge, stages.seconds["merge"]) if keep and c.bytes[key] <= limit else None
+        return c
 
     def encoded(c: Candidate) -> Optimized:
         if c.optimized is None:
             stages = Stages(f"jaxlm optimize ({c.name})", log=log, on_stage=on_stage)
-            c.optimized = _optimize(baked, stages, layout=c.layout, eps=c.eps, **options)
+            c.optimized = _optimize(baked, stages, layout=c.layout, eps=c.eps, merge=c.merge, **options)
+            c.merge = None
         return c.optimized
 
-    candidates = [candidate(IDENTITY, eps_grid[0])]
-    candidates += [candidate(layout, eps) for layout in CHOICE_LAYOUTS for eps in eps_grid]
+    limit = np.inf
+    candidates = [measure(Candidate(IDENTITY, eps_grid[0]), keep=True)]
     identity = encoded(candidates[0]).report
     default = budget is None and max_error is None
     limit = budget if budget is not None else identity["bytes"][key] if max_error is None else np.inf
-    fits = [c for c in candidates if c.bytes[key] <= limit]
+    # The default and a budget take each layout's finest fitting eps (`_least_score`): its
+    # coarser ones need no merge (one merge of 12 M texels takes minutes).
+    finest_fitting = max_error is None
+    for layout in CHOICE_LAYOUTS:
+        layout_candidates = [Candidate(layout, eps) for eps in sorted(eps_grid)]
+        candidates += layout_candidates
+        for c in layout_candidates:
+            measure(c, keep=finest_fitting)
+            if finest_fitting and c.bytes[key] <= limit:
+                break
+    measured = [c for c in candidates if c.bytes is not None]
+    fits = [c for c in measured if c.bytes[key] <= limit]
     if not fits:
-        smallest = min(candidates, key=lambda c: c.bytes[key])
+        smallest = min(measured, key=lambda c: c.bytes[key])
         raise JaxlmError(f"no layout fits the budget of {budget:,} bytes with {RESIDENT_WORDS[resident]}: "
                          f"the smallest is {smallest.name} at {smallest.bytes[key]:,} bytes")
     if max_error is not None:
@@ -633,10 +652,13 @@ def _least_score(fits: list, key: str, encoded, score, bound: dict | None) -> Ca
 
 
 def _candidate_record(c: Candidate, key: str, limit: float, chosen: Candidate, identity: dict) -> dict:
-    """What report.json "choice" keeps of a candidate: bytes, and errors where it was encoded."""
-    record = {"name": c.name, "layout": c.layout, "eps": c.eps, key: c.bytes[key],
-              "vs_identity": c.bytes[key] / identity["bytes"][key.replace("total", "identity")],
-              "fits": bool(c.bytes[key] <= limit), "encoded": c.optimized is not None, "chosen": c is chosen}
+    """What report.json "choice" keeps of a candidate: bytes where it was merged, and errors
+    where it was encoded."""
+    record = {"name": c.name, "layout": c.layout, "eps": c.eps, "merged": c.bytes is not None, key: None,
+              "vs_identity": None, "fits": None, "encoded": c.optimized is not None, "chosen": c is chosen}
+    if c.bytes is not None:
+        record.update({key: c.bytes[key], "vs_identity": c.bytes[key] / identity["bytes"][key.replace("total", "identity")],
+                       "fits": bool(c.bytes[key] <= limit)})
     if c.optimized is not None:
         r = c.optimized.report
         record.update(shaded_dlog2=r["shaded_dlog2"]["max"], mean_rmsle_lighting=r["mean_rmsle_lighting"],
@@ -648,6 +670,9 @@ def _choice_lines(record: dict, key: str) -> list[str]:
     """One line per candidate of a report.json "choice" record, then what was chosen and why."""
     lines = []
     for c in record["candidates"]:
+        if not c["merged"]:
+            lines.append(f"candidate {c['name']}: not merged (a finer eps of {c['layout']} fits)")
+            continue
         head = f"candidate {c['name']}: {c[key]:,} bytes with {RESIDENT_WORDS[record['resident']]} ({c['vs_identity']:.1%} of identity)"
         if c["encoded"]:
             tail = (f"shaded error {c['shaded_dlog2']:.5f}, lighting RMSLE mean {c['mean_rmsle_lighting']:.5f}, "
@@ -683,12 +708,17 @@ def encoder_reads(baked: Baked, packing: Packing, layout: str) -> texel_refine.R
 
 
 def _optimize(baked: Baked, stages: Stages, *, layout: str, eps: float, abs_tol: float, method: str,
-              seed: int, progress: bool) -> Optimized:
-    """One layout of `optimize` (checked options, validated non-empty baked), timed in `stages`."""
+              seed: int, progress: bool, merge: tuple | None = None) -> Optimized:
+    """One layout of `optimize` (checked options, validated non-empty baked), timed in `stages`;
+    merge: (Merged, BlockSharing or None, seconds) of this layout's merge stage already run
+    with these options (`choose`), else None."""
     texels = baked.texels
     n = len(texels)
-    options = dict(layout=layout, eps=eps, abs_tol=abs_tol, method=method, seed=seed, progress=progress)
-    merged, sharing = _merge_stage(baked, stages, **options)
+    if merge is None:
+        merged, sharing = _merge_stage(baked, stages, layout=layout, eps=eps, abs_tol=abs_tol, method=method,
+                                       seed=seed, progress=progress)
+    else:
+        merged, sharing, stages.seconds["merge"] = merge
     if layout == BLOCKS:
         packing = stages.run("blocks", block_packing, merged, baked, sharing)
     else:

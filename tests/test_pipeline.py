@@ -368,6 +368,26 @@ def test_default_choice_takes_the_least_error_times_bytes(chosen_default):
     assert any(f"chose {choice['chosen']}: least shaded error x bytes" in line for line in lines)
 
 
+def test_default_choice_merges_each_layout_only_up_to_its_finest_fitting_eps(chosen_default):
+    """The rule takes each layout's finest eps within identity's bytes, so the coarser eps are
+    never merged: per layout, merged candidates are a prefix of the eps (finest first) whose
+    last one, and only it, fits and is encoded (or, where none fits, all of them, none encoded).
+    Flat walls have one of each: blocks fits at its finest eps, optimized at none."""
+    choice = chosen_default[0].report["choice"]
+    fitting = {}
+    for layout in ("blocks", "optimized"):
+        row = sorted((c for c in choice["candidates"] if c["layout"] == layout), key=lambda c: c["eps"])
+        merged = [c["merged"] for c in row]
+        assert merged == sorted(merged, reverse=True) and any(merged)
+        done = [c for c in row if c["merged"]]
+        fitting[layout] = done[-1]["fits"]
+        assert [c["fits"] for c in done] == [False] * (len(done) - 1) + [fitting[layout]]
+        assert fitting[layout] or len(done) == len(row)
+        assert [c["encoded"] for c in row] == [c is done[-1] and fitting[layout] for c in row]
+        assert all(c["total_one"] is None for c in row if not c["merged"])
+    assert fitting == {"blocks": True, "optimized": False}
+
+
 @pytest.mark.parametrize("layout", ["identity", "blocks", "optimized"])
 def test_predicted_bytes_are_the_written_bytes(layout):
     """packed_bytes (from the merge alone) equals report.json's bytes after encoding."""
@@ -392,9 +412,13 @@ def test_a_budget_gets_the_least_error_that_fits_and_none_fitting_is_an_error(ch
     encoded = [c for c in choice["candidates"] if c["encoded"]]
     assert {c["layout"] for c in encoded} == {"identity", "blocks", "optimized"}
     assert both.report["shaded_dlog2"]["max"] == min(c["shaded_dlog2"] for c in encoded)
-    smallest = min(c["total_one"] for c in cands.values())
-    with pytest.raises(JaxlmError, match=f"no layout fits the budget of {smallest - 1:,} bytes.*smallest is"):
+    with pytest.raises(JaxlmError, match="no layout fits the budget of 1 bytes.*smallest is") as failed:
+        optimize(baked, progress=False, budget=1, eps=0.02)
+    smallest = int(str(failed.value).rsplit(" at ", 1)[1].split()[0].replace(",", ""))
+    assert smallest < cands["identity"]["total_one"]
+    with pytest.raises(JaxlmError, match=f"no layout fits the budget of {smallest - 1:,} bytes"):
         optimize(baked, progress=False, budget=smallest - 1, eps=0.02)
+    assert optimize(baked, progress=False, budget=smallest, eps=0.02).report["bytes"]["total_one"] == smallest
 
 
 def test_max_error_gets_the_fewest_bytes_that_reach_it(chosen_default):
@@ -402,8 +426,10 @@ def test_max_error_gets_the_fewest_bytes_that_reach_it(chosen_default):
 
     baked = flat_walls_baked()
     cands = {c["name"]: c for c in chosen_default[0].report["choice"]["candidates"]}
-    loose = optimize(baked, progress=False, max_error=10.0, eps=0.04)
-    fewest = min(c["total_one"] for c in cands.values() if c["eps"] == 0.04 or c["layout"] == "identity")
+    loose = optimize(baked, progress=False, max_error=10.0)
+    candidates = loose.report["choice"]["candidates"]
+    assert all(c["merged"] for c in candidates) and len(candidates) == len(cands)
+    fewest = min(c["total_one"] for c in candidates)
     assert loose.report["bytes"]["total_one"] == fewest and loose.report["choice"]["limit_bytes"] is None
     with pytest.raises(JaxlmError, match="reaches a shaded error of 1e-09: the least is"):
         optimize(baked, progress=False, max_error=1e-9, eps=0.04)

@@ -6,8 +6,12 @@ windows are intersected, and members are dropped (the worst first) until the gro
 the rule against its own mean. Merged texels take no part in later groups.
 
 All 30 sorted arrays live in one uint64 array of (channel << 32 | order-preserving float
-key), so the 60 binary searches of one seed are a single `np.searchsorted` call; the
-intersection scans the narrowest window only and checks the other channels directly.
+key). Of the 60 binary searches of one seed, all but two go to a sketch of every
+SKETCH_STRIDE-th key (small enough to stay in cache: a search in the whole array waits on
+memory at every step), which finds the narrowest window to within SKETCH_STRIDE at each end;
+the exact search then runs in that channel only, in the stride the sketch found. The
+intersection scans that window only and checks the other channels directly; its texels are
+taken in id order, so the groups do not depend on which channel's window was scanned.
 """
 
 from __future__ import annotations
@@ -19,46 +23,71 @@ from jaxlm.merging import criterion
 
 
 def float_keys(values: np.ndarray) -> np.ndarray:
-    """uint64 keys of float32 values that sort like the values (-0.0 counts as +0.0)."""
+    """uint32 keys of float32 values that sort like the values (-0.0 counts as +0.0)."""
     bits = (np.asarray(values, np.float32) + np.float32(0.0)).view(np.uint32)
     flip = np.where(bits >> 31, np.uint32(0xFFFFFFFF), np.uint32(0x80000000))
-    return (bits ^ flip).astype(np.uint64)
+    return bits ^ flip
+
+
+SKETCH_STRIDE = 64
 
 
 class SortedChannels:
     """Per-channel sorted texel ids of the texels still alive, searchable all at once.
 
-    keys: uint64 (C*L,) channel-major; ids: int32 (C*L,) texel id at each position.
+    keys: uint32 (C*L,) `float_keys`, channel-major, each channel's L sorted; ids: int32 (C*L,)
+    the texel at each position; sketch: uint64 (ceil(C*L / SKETCH_STRIDE),) every
+    SKETCH_STRIDE-th position's channel << 32 | key (sorted: the sketch of the whole index).
     """
 
-    def __init__(self, texels: np.ndarray, alive: np.ndarray):
-        rows = np.flatnonzero(alive).astype(np.int32)
-        n_channels = texels.shape[1]
-        self.length = len(rows)
-        self.ids = np.empty(n_channels * len(rows), np.int32)
-        self.keys = np.empty(n_channels * len(rows), np.uint64)
-        for k in range(n_channels):
-            col = texels[rows, k]
+    def __init__(self, texels: np.ndarray):
+        n, self.n_channels = texels.shape
+        self.length = n
+        self.ids = np.empty(self.n_channels * n, np.int32)
+        self.keys = np.empty(self.n_channels * n, np.uint32)
+        for k in range(self.n_channels):
+            col = texels[:, k]
             order = np.argsort(col, kind="stable")
-            sl = slice(k * len(rows), (k + 1) * len(rows))
-            self.ids[sl] = rows[order]
-            self.keys[sl] = float_keys(col[order]) | (np.uint64(k) << np.uint64(32))
-        self.channel_base = np.uint64(1 << 32) * np.arange(n_channels, dtype=np.uint64)
+            self.ids[k * n:(k + 1) * n] = order
+            self.keys[k * n:(k + 1) * n] = float_keys(col[order])
+        self._sketch()
+
+    def _sketch(self) -> None:
+        at = np.arange(0, len(self.keys), SKETCH_STRIDE)
+        channel = (at // max(self.length, 1)).astype(np.uint64)
+        self.sketch = channel << np.uint64(32) | self.keys[at].astype(np.uint64)
+
+    def keep(self, alive: np.ndarray) -> None:
+        """Drop the texels that are no longer alive (bool (N,)); every channel keeps the same
+        texels, so each stays sorted and L long."""
+        kept = alive[self.ids]
+        self.ids, self.keys = self.ids[kept], self.keys[kept]
+        self.length = len(self.ids) // self.n_channels
+        self._sketch()
 
     def window(self, low: np.ndarray, high: np.ndarray) -> np.ndarray:
-        """int32 ids of alive-at-build texels with low_k <= x_k <= high_k in the narrowest channel.
+        """int32 ids, in id order, of alive-at-build texels with low_k <= x_k <= high_k in the
+        channel k of the narrowest window (as the sketch sees it: any channel gives a superset).
 
         low, high: float64 (C,); they are widened to float32 outward, so the result is a
         superset of the float64 window in that channel (the caller filters exactly).
         """
+        n = len(low)
         lo32 = np.nextafter(low.astype(np.float32), np.float32(-np.inf))
         hi32 = np.nextafter(high.astype(np.float32), np.float32(np.inf))
-        queries = np.concatenate([float_keys(lo32), float_keys(hi32)]) | np.concatenate([self.channel_base] * 2)
-        pos = np.searchsorted(self.keys, queries)
-        n = len(low)
-        start, stop = pos[:n], pos[n:]
-        k = int(np.argmin(stop - start))
-        return self.ids[start[k]:stop[k]]
+        keys = np.concatenate([float_keys(lo32), float_keys(hi32)])
+        channel = np.arange(2 * n, dtype=np.uint64) % np.uint64(n)
+        rough = np.searchsorted(self.sketch, channel << np.uint64(32) | keys.astype(np.uint64))
+        k = int(np.argmin(rough[n:] - rough[:n]))
+        start, stop = (self._position(k, keys[j], rough[j]) for j in (k, n + k))
+        return np.sort(self.ids[start:stop])
+
+    def _position(self, k: int, key: np.uint32, rough: int) -> int:
+        """Where key would go in channel k, given rough: where it goes in the sketch (the
+        position lies in the stride before that sketch entry, and in channel k's L)."""
+        lo = max((rough - 1) * SKETCH_STRIDE, k * self.length)
+        hi = min(rough * SKETCH_STRIDE + 1, (k + 1) * self.length)
+        return lo + int(np.searchsorted(self.keys[lo:max(lo, hi)], key))
 
 
 def prune(x: np.ndarray, eps: float, abs_tol: float) -> np.ndarray:
@@ -94,7 +123,7 @@ def exact_merge(texels: np.ndarray, *, eps: float, abs_tol: float, seed: int,
     if n == 0:
         return group.astype(np.int32)
     alive = np.ones(n, bool)
-    index = SortedChannels(texels, alive)
+    index = SortedChannels(texels)
     order = np.random.default_rng(seed).permutation(n)
     next_id = 0
     n_alive = n
@@ -119,5 +148,5 @@ def exact_merge(texels: np.ndarray, *, eps: float, abs_tol: float, seed: int,
             bar.update(len(cand))
             # Dead entries slow every later scan; rebuild once they outnumber the living.
             if n_alive and index.length > 2 * n_alive + 1024:
-                index = SortedChannels(texels, alive)
+                index.keep(alive)
     return criterion.repair(texels, group, eps, abs_tol)[0]

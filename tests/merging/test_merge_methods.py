@@ -131,3 +131,34 @@ def test_fast_matches_exact_on_200k_lightmap_texels():
     check(texels, exact)
     check(texels, fast)
     assert fast.stats["reduction"] >= 0.95 * exact.stats["reduction"]
+
+
+@given(seed=st.integers(0, 2**31 - 1), n=st.integers(1, 400), channels=st.integers(1, 40))
+@SETTINGS
+def test_sorted_channels_window_is_every_channels_superset_in_id_order(seed, n, channels):
+    """The exact merge's index (jaxlm.merging.exact.SortedChannels): a window holds, in id
+    order, every alive texel within low..high in all channels (the sketch may pick any channel,
+    but never loses one), and only texels within low..high in one channel; after `keep` it
+    answers as an index built on the alive texels alone. Mixed signs, zeros and ties, with
+    strides cut across channel ends."""
+    from jaxlm.merging import exact
+
+    rng = np.random.default_rng(seed)
+    texels = clustered(seed, n, 3, 0.3, channels)
+    texels[rng.random(texels.shape) < 0.1] = 0.0
+    index = exact.SortedChannels(texels)
+    alive = rng.random(n) < 0.6
+    index.keep(alive)
+    alive_ids = np.flatnonzero(alive)
+    fresh = exact.SortedChannels(texels[alive_ids])
+    for _ in range(5):
+        p = texels[rng.integers(n)].astype(np.float64)
+        half = np.abs(p) * rng.uniform(0, 0.5) + rng.uniform(0, 0.1)
+        low, high = p - half, p + half
+        got = index.window(low, high)
+        assert np.array_equal(got, np.sort(got)) and alive[got].all()
+        inside = ((texels >= low) & (texels <= high)).all(axis=1) & alive
+        assert set(np.flatnonzero(inside)) <= set(got)
+        assert ((texels[got] >= np.nextafter(low.astype(np.float32), -np.inf))
+                & (texels[got] <= np.nextafter(high.astype(np.float32), np.inf))).any(axis=1).all()
+        assert np.array_equal(got, alive_ids[fresh.window(low, high)])

@@ -56,7 +56,6 @@ import resource
 import statistics
 import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -330,24 +329,6 @@ def print_gi_table(rows: list[dict]) -> None:
 WARM_UP_SIZE = 512      # the GI bake that loads (or compiles) each tree's compiled loops first
 
 
-@contextlib.contextmanager
-def baseline_tree(revision: str):
-    """A temporary git worktree of `revision` (removed afterwards), importable as jaxlm with
-    PYTHONPATH=tree: pyproject maps jaxlm.baker to bake/, so jaxlm/baker links there."""
-    root = Path(__file__).resolve().parents[1]
-    tree = Path(tempfile.mkdtemp(prefix="jaxlm-baseline-")) / "tree"
-    subprocess.run(["git", "-C", str(root), "worktree", "add", "--detach", "--quiet", str(tree),
-                    revision], check=True)
-    try:
-        (tree / "jaxlm" / "baker").symlink_to("../bake")
-        yield tree
-    finally:
-        subprocess.run(["git", "-C", str(root), "worktree", "remove", "--force", str(tree)],
-                       check=False)
-        with contextlib.suppress(OSError):
-            tree.parent.rmdir()
-
-
 def run_child(flag: str, size: int, args, tree: Path | None) -> dict | None:
     """One benchmark child (--child / --gi-child SIZE) in its own process, by this tree's code
     or (tree) by the baseline worktree's; its figures, None if it failed (stderr printed)."""
@@ -403,6 +384,8 @@ def print_old_new(pairs: list[tuple[str, list[dict], list[dict]]]) -> None:
 
 
 def main() -> int:
+    from benchmarks.baseline import alternated, baseline_tree   # the parent's only (a child runs as a script)
+
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--sizes", type=int, nargs="+", default=[1024, 3500, 4800],
                         help="direct-only bakes (none: 0)")
@@ -444,7 +427,7 @@ def main() -> int:
                 if run_child("--gi-child", WARM_UP_SIZE, args, tree) is None:
                     return 1
         rows, gi_rows, pairs = [], [], []
-        order = [trees[(k + 1) // 2 % 2] for k in range(2 * args.baseline_repeats)] if args.baseline else trees
+        order = alternated(*trees, args.baseline_repeats) if args.baseline else trees
         for flag, size, into in [("--child", s, rows) for s in sizes] + [("--gi-child", s, gi_rows)
                                                                           for s in args.gi_sizes]:
             results = [(tree, run_child(flag, size, args, tree)) for tree in order]

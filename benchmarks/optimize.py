@@ -18,6 +18,10 @@ or a synthetic bake:
   flock /tmp/jaxlm-heavy.lock python -m benchmarks.optimize --monastery 1024 --steps
   flock /tmp/jaxlm-heavy.lock python -m benchmarks.optimize --monastery 3500
   flock /tmp/jaxlm-heavy.lock python -m benchmarks.optimize --synthetic 12000000 --layouts optimized
+  flock /tmp/jaxlm-heavy.lock python -m benchmarks.optimize --monastery 1024 --layouts auto --baseline REV
+
+With --baseline REV, each layout is run by revision REV's code and by this tree's instead
+(old against new: wall time, peak memory, and whether they wrote the same files).
 
 Goals (issue 4): optimized mean RMSLE over the eight lighting maps <= identity's at <= 62 % of
 its BC bytes (payload only, as the issue set it; the line also gives the totals); the full
@@ -27,6 +31,7 @@ optimize on 12 M texels <= 5 min on 2 cores and <= 8 GB peak.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import statistics
@@ -38,19 +43,22 @@ from pathlib import Path
 
 import numpy as np
 
+from benchmarks.baseline import alternated, baseline_tree
 from jaxlm.contracts.baked import Baked
 from jaxlm.studies.bc_blocks import lighting_rmsle
 from jaxlm.studies.data import monastery_bake
 
-LAYOUTS = ("identity", "sorted", "optimized", "blocks", "auto")   # auto: the default choice (report.json "choice")
+LAYOUTS = ("identity", "sorted", "optimized", "blocks", "auto")
+WARM_UP_TEXELS = 20_000   # --baseline: the synthetic bake each tree runs once first, untimed   # auto: the default choice (report.json "choice")
 
 
-def run_child(baked: Path, out: Path, layout: str, seed: int) -> tuple[float, float, dict]:
-    """(wall s, peak RSS GB, report) of one `jaxlm optimize` child process."""
-    cmd = [sys.executable, "-m", "jaxlm", "optimize", str(baked), "-o", str(out), "--layout", layout,
-           "--seed", str(seed), "-q"]
+def run_child(baked: Path, out: Path, layout: str, seed: int, tree: Path | None = None) -> tuple[float, float, dict]:
+    """(wall s, peak RSS GB, report) of one `jaxlm optimize` child process, by this tree's code
+    or (tree) by a --baseline worktree's."""
+    cmd = [sys.executable, "-m", "jaxlm", "optimize", str(Path(baked).resolve()), "-o", str(Path(out).resolve()),
+           "--layout", layout, "--seed", str(seed), "-q"]
     t = time.perf_counter()
-    child = subprocess.Popen(cmd)
+    child = subprocess.Popen(cmd, env=dict(os.environ, PYTHONPATH=str(tree)) if tree else None, cwd=tree)
     _, status, usage = os.wait4(child.pid, 0)
     wall = time.perf_counter() - t
     child.returncode = os.waitstatus_to_exitcode(status)
@@ -75,6 +83,34 @@ def layout_table(baked: Path, repeats: int, seed: int, layouts=LAYOUTS) -> list[
                   f"{report['mean_rmsle_lighting']:.5f}, stages {json.dumps({k: round(v, 1) for k, v in report['times_s'].items()})}",
                   flush=True)
     return rows
+
+
+def old_new_table(baked: Path, repeats: int, seed: int, layouts, tree: Path) -> None:
+    """Each layout run by the baseline tree's code and this tree's, alternated (--baseline):
+    median wall time and peak memory per side, their ratios, and whether the two wrote the
+    same files (every OUT file but report.json, byte for byte)."""
+    print(f"\n## old against new: {baked.name} (old: the --baseline revision, new: this tree; "
+          f"{repeats} runs each, alternated; medians)")
+    print("| layout | old wall s | new wall s | new / old | old peak GB | new peak GB | new / old | shipped old → new "
+          "| same files |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    with tempfile.TemporaryDirectory(prefix="jaxlm-bench-") as tmp:
+        for layout in layouts:
+            runs = {tree: [], None: []}
+            for side in alternated(tree, None, repeats):
+                out = Path(tmp) / f"{layout}_{'old' if side else 'new'}"
+                runs[side].append(run_child(baked, out, layout, seed, side))
+                print(f"done {layout} ({'old' if side else 'new'}): {runs[side][-1][0]:.1f} s, "
+                      f"{runs[side][-1][1]:.2f} GB", flush=True)
+            wall = {k: statistics.median(r[0] for r in v) for k, v in runs.items()}
+            peak = {k: statistics.median(r[1] for r in v) for k, v in runs.items()}
+            files = sorted(f.name for f in (Path(tmp) / f"{layout}_new").iterdir() if f.name != "report.json")
+            same = all((Path(tmp) / f"{layout}_old" / f).read_bytes() == (Path(tmp) / f"{layout}_new" / f).read_bytes()
+                       for f in files)
+            print(f"| {layout} | {wall[tree]:.1f} | {wall[None]:.1f} | {wall[None] / wall[tree]:.2f}x "
+                  f"| {peak[tree]:.2f} | {peak[None]:.2f} | {peak[None] / peak[tree]:.2f}x "
+                  f"| {runs[tree][-1][2]['layout']} → {runs[None][-1][2]['layout']} | {'yes' if same else 'no'} |",
+                  flush=True)
 
 
 def print_layouts(name: str, rows: list[dict]) -> None:
@@ -185,13 +221,25 @@ def main() -> None:
     p.add_argument("--repeats", type=int, default=1, help="runs per layout; the wall time is their median")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--steps", action="store_true", help="also the block stage step by step (real BC error per step)")
+    p.add_argument("--baseline", metavar="REV", help="instead of the layout table: each layout by the code of git "
+                   "revision REV and by this tree's, --repeats runs each, alternated (after one untimed run of "
+                   "each on a small synthetic bake, for numba's caches)")
     args = p.parse_args()
-    print(f"# jaxlm optimize benchmark ({os.cpu_count()} CPUs, {time.strftime('%Y-%m-%d %H:%M')})")
-    with tempfile.TemporaryDirectory(prefix="jaxlm-bench-data-") as tmp:
+    print(f"# jaxlm optimize benchmark ({os.cpu_count()} CPUs, {time.strftime('%Y-%m-%d %H:%M')})"
+          + (f"; baseline {args.baseline}" if args.baseline else ""))
+    with tempfile.TemporaryDirectory(prefix="jaxlm-bench-data-") as tmp, contextlib.ExitStack() as stack:
         paths = list(args.baked) + [monastery_bake(size) for size in args.monastery]
         if args.synthetic:
             paths.append(synthetic_baked(args.synthetic, Path(tmp) / f"synthetic_{args.synthetic}.npz", args.seed))
+        if args.baseline:
+            tree = stack.enter_context(baseline_tree(args.baseline))
+            warm_up = synthetic_baked(WARM_UP_TEXELS, Path(tmp) / "warm_up.npz", args.seed)
+            for side in (tree, None):
+                run_child(warm_up, Path(tmp) / "warm_up", "auto", args.seed, side)
         for path in paths:
+            if args.baseline:
+                old_new_table(path, args.repeats, args.seed, args.layouts, tree)
+                continue
             print_layouts(path.name, layout_table(path, args.repeats, args.seed, args.layouts))
             if args.steps:
                 step_table(path, args.seed)

@@ -30,6 +30,7 @@ def float_keys(values: np.ndarray) -> np.ndarray:
 
 
 SKETCH_STRIDE = 64
+WINDOW_BATCH = 1024   # seeds whose windows are searched at once
 
 
 class SortedChannels:
@@ -65,29 +66,33 @@ class SortedChannels:
         self.length = len(self.ids) // self.n_channels
         self._sketch()
 
-    def window(self, low: np.ndarray, high: np.ndarray) -> np.ndarray:
-        """int32 ids, in id order, of alive-at-build texels with low_k <= x_k <= high_k in the
-        channel k of the narrowest window (as the sketch sees it: any channel gives a superset).
+    def windows(self, low: np.ndarray, high: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """start, stop int64 (S,): where in `ids` the alive-at-build texels with
+        low_k <= x_k <= high_k lie, for each of S windows, in the channel k of the narrowest
+        window as the sketch sees it (any channel gives a superset).
 
-        low, high: float64 (C,); they are widened to float32 outward, so the result is a
+        low, high: float64 (S, C); they are widened to float32 outward, so each result is a
         superset of the float64 window in that channel (the caller filters exactly).
         """
-        n = len(low)
-        lo32 = np.nextafter(low.astype(np.float32), np.float32(-np.inf))
-        hi32 = np.nextafter(high.astype(np.float32), np.float32(np.inf))
-        keys = np.concatenate([float_keys(lo32), float_keys(hi32)])
-        channel = np.arange(2 * n, dtype=np.uint64) % np.uint64(n)
-        rough = np.searchsorted(self.sketch, channel << np.uint64(32) | keys.astype(np.uint64))
-        k = int(np.argmin(rough[n:] - rough[:n]))
-        start, stop = (self._position(k, keys[j], rough[j]) for j in (k, n + k))
-        return np.sort(self.ids[start:stop])
+        n_windows, n_channels = low.shape
+        keys = np.concatenate([float_keys(np.nextafter(low.astype(np.float32), np.float32(-np.inf))),
+                               float_keys(np.nextafter(high.astype(np.float32), np.float32(np.inf)))], axis=1)
+        channel = np.tile(np.arange(n_channels, dtype=np.uint64), 2) << np.uint64(32)
+        rough = np.searchsorted(self.sketch, channel | keys.astype(np.uint64))              # (S, 2C)
+        k = np.argmin(rough[:, n_channels:] - rough[:, :n_channels], axis=1)
+        rows = np.arange(n_windows)
+        return tuple(self._positions(k, keys[rows, k + side], rough[rows, k + side]) for side in (0, n_channels))
 
-    def _position(self, k: int, key: np.uint32, rough: int) -> int:
-        """Where key would go in channel k, given rough: where it goes in the sketch (the
-        position lies in the stride before that sketch entry, and in channel k's L)."""
-        lo = max((rough - 1) * SKETCH_STRIDE, k * self.length)
-        hi = min(rough * SKETCH_STRIDE + 1, (k + 1) * self.length)
-        return lo + int(np.searchsorted(self.keys[lo:max(lo, hi)], key))
+    def _positions(self, k: np.ndarray, key: np.ndarray, rough: np.ndarray) -> np.ndarray:
+        """int64 (S,): where each key (uint32) would go in its channel k, given rough, where it
+        goes in the sketch: in the stride before that sketch entry, and in channel k's L."""
+        lo = np.maximum((rough - 1) * SKETCH_STRIDE, k * self.length)
+        hi = np.minimum(rough * SKETCH_STRIDE + 1, (k + 1) * self.length)
+        if len(self.keys) == 0:
+            return np.zeros(len(key), np.int64)
+        span = lo[:, None] + np.arange(SKETCH_STRIDE + 1)
+        below = (self.keys[np.minimum(span, len(self.keys) - 1)] < key[:, None]) & (span < hi[:, None])
+        return lo + below.sum(axis=1)
 
 
 def prune(x: np.ndarray, eps: float, abs_tol: float) -> np.ndarray:
@@ -127,26 +132,37 @@ def exact_merge(texels: np.ndarray, *, eps: float, abs_tol: float, seed: int,
     order = np.random.default_rng(seed).permutation(n)
     next_id = 0
     n_alive = n
+    at = 0   # the next position in `order`
     with tqdm(total=n, desc="exact merge", unit="texel", disable=None if progress else True,
               mininterval=0.5) as bar:
-        for i in order:
-            if not alive[i]:
-                continue
-            p = texels[i].astype(np.float64)
-            half = criterion.allowed(p, eps, abs_tol)
-            cand = index.window(p - half, p + half)
-            cand = cand[alive[cand]]
-            cand = cand[criterion.members_ok(texels[cand], p, eps, abs_tol)] if len(cand) > 1 else cand
-            # The seed first: prune never drops row 0.
-            cand = np.concatenate([[i], cand[cand != i]])
-            if len(cand) > 1:
-                cand = cand[prune(texels[cand].astype(np.float64), eps, abs_tol)]
-            group[cand] = next_id
-            next_id += 1
-            alive[cand] = False
-            n_alive -= len(cand)
-            bar.update(len(cand))
-            # Dead entries slow every later scan; rebuild once they outnumber the living.
-            if n_alive and index.length > 2 * n_alive + 1024:
-                index.keep(alive)
+        while at < n:
+            # The windows of the next alive seeds at once (they depend on the seed alone); a
+            # seed merged into an earlier group of the batch is skipped.
+            positions = at + np.flatnonzero(alive[order[at:at + WINDOW_BATCH]])
+            at += WINDOW_BATCH
+            seeds = texels[order[positions]].astype(np.float64)
+            half = criterion.allowed(seeds, eps, abs_tol)
+            starts, stops = index.windows(seeds - half, seeds + half)
+            for position, p, start, stop in zip(positions, seeds, starts, stops):
+                i = order[position]
+                if not alive[i]:
+                    continue
+                cand = np.sort(index.ids[start:stop])
+                cand = cand[alive[cand]]
+                cand = cand[criterion.members_ok(texels[cand], p, eps, abs_tol)] if len(cand) > 1 else cand
+                # The seed first: prune never drops row 0.
+                cand = np.concatenate([[i], cand[cand != i]])
+                if len(cand) > 1:
+                    cand = cand[prune(texels[cand].astype(np.float64), eps, abs_tol)]
+                group[cand] = next_id
+                next_id += 1
+                alive[cand] = False
+                n_alive -= len(cand)
+                bar.update(len(cand))
+                # Dead entries slow every later scan; drop them once they outnumber the living
+                # (the batch's windows are then stale: the next batch starts after this seed).
+                if n_alive and index.length > 2 * n_alive + 1024:
+                    index.keep(alive)
+                    at = position + 1
+                    break
     return criterion.repair(texels, group, eps, abs_tol)[0]

@@ -135,11 +135,11 @@ def test_fast_matches_exact_on_200k_lightmap_texels():
 
 @given(seed=st.integers(0, 2**31 - 1), n=st.integers(1, 400), channels=st.integers(1, 40))
 @SETTINGS
-def test_sorted_channels_window_is_every_channels_superset_in_id_order(seed, n, channels):
-    """The exact merge's index (jaxlm.merging.exact.SortedChannels): a window holds, in id
-    order, every alive texel within low..high in all channels (the sketch may pick any channel,
-    but never loses one), and only texels within low..high in one channel; after `keep` it
-    answers as an index built on the alive texels alone. Mixed signs, zeros and ties, with
+def test_sorted_channels_windows_are_supersets_in_one_channel(seed, n, channels):
+    """The exact merge's index (jaxlm.merging.exact.SortedChannels): each window holds every
+    alive texel within low..high in all channels (the sketch may pick any channel, but never
+    loses one), and only texels within low..high (float32-widened) in one channel; after
+    `keep` it answers as an index built on the alive texels alone. Mixed signs, zeros and ties,
     strides cut across channel ends."""
     from jaxlm.merging import exact
 
@@ -151,14 +151,16 @@ def test_sorted_channels_window_is_every_channels_superset_in_id_order(seed, n, 
     index.keep(alive)
     alive_ids = np.flatnonzero(alive)
     fresh = exact.SortedChannels(texels[alive_ids])
-    for _ in range(5):
-        p = texels[rng.integers(n)].astype(np.float64)
-        half = np.abs(p) * rng.uniform(0, 0.5) + rng.uniform(0, 0.1)
-        low, high = p - half, p + half
-        got = index.window(low, high)
-        assert np.array_equal(got, np.sort(got)) and alive[got].all()
-        inside = ((texels >= low) & (texels <= high)).all(axis=1) & alive
+    p = texels[rng.integers(n, size=5)].astype(np.float64)
+    half = np.abs(p) * rng.uniform(0, 0.5, (5, 1)) + rng.uniform(0, 0.1, (5, 1))
+    low, high = p - half, p + half
+    windows = [np.sort(index.ids[a:b]) for a, b in zip(*index.windows(low, high))]
+    fresh_windows = [np.sort(alive_ids[fresh.ids[a:b]]) for a, b in zip(*fresh.windows(low, high))]
+    for lo, hi, got, again in zip(low, high, windows, fresh_windows):
+        assert alive[got].all() and len(np.unique(got)) == len(got)
+        inside = ((texels >= lo) & (texels <= hi)).all(axis=1) & alive
         assert set(np.flatnonzero(inside)) <= set(got)
-        assert ((texels[got] >= np.nextafter(low.astype(np.float32), -np.inf))
-                & (texels[got] <= np.nextafter(high.astype(np.float32), np.inf))).any(axis=1).all()
-        assert np.array_equal(got, alive_ids[fresh.window(low, high)])
+        in_channel = ((texels[got] >= np.nextafter(lo.astype(np.float32), -np.inf))
+                      & (texels[got] <= np.nextafter(hi.astype(np.float32), np.inf)))
+        assert in_channel.all(axis=0).any()
+        assert np.array_equal(got, again)

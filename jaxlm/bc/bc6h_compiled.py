@@ -158,10 +158,11 @@ def _palette(q0, q1, signed, bits, weights, table, out):
 
 
 @numba.njit(cache=True)
-def _pick(pal0, pal1, subset, limit, target, index):
+def _pick(pal0, pal1, subset, limit, target, weight, index):
     """Each texel's best entry of its subset's palette (pal0/pal1 float64 (K,3)), among the
-    first limit[t] entries: writes index int64 (16,), returns the block's squared error
-    (a texel with limit 0 is skipped: index 0, error inf)."""
+    first limit[t] entries: writes index int64 (16,), returns the block's squared error,
+    each texel's weighted by weight float64 (16,) (a texel with limit 0 is skipped: index 0,
+    error inf)."""
     total = 0.0
     for t in range(16):
         pal = pal1 if subset[t] else pal0
@@ -173,17 +174,17 @@ def _pick(pal0, pal1, subset, limit, target, index):
             if err < best:
                 best, chosen = err, k
         index[t] = chosen
-        total += best
+        total += weight[t] * best if limit[t] else np.inf
     return total
 
 
 @numba.njit(cache=True)
-def _refit(q0, q1, bits, weights, index, subset, s, target, interp, tangent, signed, table,
-           e0, e1):
+def _refit(q0, q1, bits, weights, index, subset, s, target, interp, tangent, texel_weight,
+           signed, table, e0, e1):
     """Weighted LS endpoints (into e0, e1 float64 (3,)) of subset s's texels for the
-    fractions of their indices, weights = the metric's squared secant slope between target
-    and current decoded value (tangent when closer than a 10-bit step), as
-    bc6h._secant_weights; e0, e1 are kept where the system is singular."""
+    fractions of their indices, weights = the texel's weight (16,) x the metric's squared
+    secant slope between target and current decoded value (tangent when closer than a
+    10-bit step), as bc6h._secant_weights; e0, e1 are kept where the system is singular."""
     for c in range(3):
         u0 = _unquantize(q0[c], signed, bits)
         u1 = _unquantize(q1[c], signed, bits)
@@ -198,6 +199,7 @@ def _refit(q0, q1, bits, weights, index, subset, s, target, interp, tangent, sig
             if abs(du) > 64.0:
                 secant = (_decoded_metric(v, signed, table) - target[t, c]) / du
                 weight = max(weight, secant * secant)
+            weight *= texel_weight[t]
             f = w / 64.0
             g = 1.0 - f
             a11 += weight * g * g
@@ -270,12 +272,13 @@ def _quantize_pair(e0, e1, signed, bits, limit, q0, q1):
 
 
 @numba.njit(cache=True)
-def _polish(q0, q1, bits, index, limit, target, signed, table, s):
+def _polish(q0, q1, bits, index, limit, target, texel_weight, signed, table, s):
     """Exact search over each channel's endpoint pairs within ±1, indices fixed (the error
     separates per channel); q0, q1 int64 (3,) updated in place. limit as _quantize_pair.
 
     The texels that share an index share its decoded value p, so a candidate's error is
-    Σ_k n_k (p_k − mean_k)² plus the texels' spread about their index's mean, the same for
+    Σ_k n_k (p_k − mean_k)² (n_k their summed texel_weight (16,), mean_k their weighted
+    mean) plus the texels' spread about their index's mean, the same for
     every candidate: each candidate costs one decode per index in use, not per texel.
     s: Scratch (polish_u, polish_err, polish_used, polish_count, polish_mean)."""
     top = _qmax(signed, bits)
@@ -285,9 +288,9 @@ def _polish(q0, q1, bits, index, limit, target, signed, table, s):
     count[:] = 0.0
     mean[:] = 0.0
     for t in range(16):
-        count[index[t]] += 1.0
+        count[index[t]] += texel_weight[t]
         for c in range(3):
-            mean[index[t], c] += target[t, c]
+            mean[index[t], c] += texel_weight[t] * target[t, c]
     n_used = 0
     for k in range(16):
         if count[k] > 0:
@@ -330,8 +333,8 @@ def _same_pair(a0, a1, b0, b1):
 
 
 @numba.njit(cache=True)
-def _fit_one_region(mode, e0, e1, start, rounds, polish, target, interp, tangent, signed,
-                    table, q0, q1, index, s):
+def _fit_one_region(mode, e0, e1, start, rounds, polish, target, interp, tangent,
+                    texel_weight, signed, table, q0, q1, index, s):
     """Mode `mode` (11-14) from continuous endpoints e0, e1 (3,): quantize (into the delta
     range), then `rounds` of LS refit and, if `polish`, a ±1 polish, keeping the best.
     A finite `start` is the error of the quantized q0, q1, index passed in (not scored
@@ -348,25 +351,25 @@ def _fit_one_region(mode, e0, e1, start, rounds, polish, target, interp, tangent
     if not np.isfinite(start):
         _quantize_pair(c0, c1, signed, bits, limit, q0, q1)
         _palette(q0, q1, signed, bits, _W4, table, pal)
-        best = _pick(pal, pal, zeros, full, target, index)
+        best = _pick(pal, pal, zeros, full, target, texel_weight, index)
     for _ in range(rounds):
         n0[:], n1[:] = c0, c1
-        _refit(q0, q1, bits, _W4, index, zeros, 0, target, interp, tangent, signed, table,
-               n0, n1)
+        _refit(q0, q1, bits, _W4, index, zeros, 0, target, interp, tangent, texel_weight,
+               signed, table, n0, n1)
         _quantize_pair(n0, n1, signed, bits, limit, t0, t1)
         if not _same_pair(t0, t1, q0, q1):    # (the same pair would score the same)
             _palette(t0, t1, signed, bits, _W4, table, pal)
-            err = _pick(pal, pal, zeros, full, target, ti)
+            err = _pick(pal, pal, zeros, full, target, texel_weight, ti)
             if err < best:
                 best = err
                 c0[:], c1[:] = n0, n1
                 q0[:], q1[:], index[:] = t0, t1, ti
         if polish:
             t0[:], t1[:] = q0, q1
-            _polish(t0, t1, bits, index, limit, target, signed, table, s)
+            _polish(t0, t1, bits, index, limit, target, texel_weight, signed, table, s)
             if not _same_pair(t0, t1, q0, q1):
                 _palette(t0, t1, signed, bits, _W4, table, pal)
-                err = _pick(pal, pal, zeros, full, target, ti)
+                err = _pick(pal, pal, zeros, full, target, texel_weight, ti)
                 if err < best:
                     best = err
                     q0[:], q1[:], index[:] = t0, t1, ti
@@ -374,7 +377,8 @@ def _fit_one_region(mode, e0, e1, start, rounds, polish, target, interp, tangent
 
 
 @numba.njit(cache=True)
-def _axis_start(target, interp, tangent, signed, table, fractions, q0, q1, index, e0, e1, s):
+def _axis_start(target, interp, tangent, texel_weight, signed, table, fractions, q0, q1, index,
+                e0, e1, s):
     """Mode-11 endpoints at `fractions` (F,2) of the block's extent along its principal axis,
     the best scored: writes q0, q1, index and its continuous e0, e1; returns its error.
     s: Scratch (pal[0], axis, trial, trial_index)."""
@@ -390,7 +394,7 @@ def _axis_start(target, interp, tangent, signed, table, fractions, q0, q1, index
             c1[c] = lo[c] + fractions[f, 1] * (hi[c] - lo[c])
         _quantize_pair(c0, c1, signed, 10, _NO_LIMIT, t0, t1)
         _palette(t0, t1, signed, 10, _W4, table, pal)
-        err = _pick(pal, pal, everyone, full, target, ti)
+        err = _pick(pal, pal, everyone, full, target, texel_weight, ti)
         if err < best:
             best = err
             q0[:], q1[:], index[:], e0[:], e1[:] = t0, t1, ti, c0, c1
@@ -467,7 +471,7 @@ def _partition_estimates(interp, moments, sums, out):
 
 
 @numba.njit(cache=True)
-def _fit_partition(p, iterations, target, interp, tangent, signed, table, ends, s):
+def _fit_partition(p, iterations, target, interp, tangent, texel_weight, signed, table, ends, s):
     """Continuous endpoints of partition p into ends float64 (4,3) (w, x: subset 0; y, z:
     subset 1): masked principal axis, `iterations` weighted LS refits at full precision,
     each subset oriented so that its anchor texel is nearer its first endpoint.
@@ -482,9 +486,9 @@ def _fit_partition(p, iterations, target, interp, tangent, signed, table, ends, 
             _quantize_pair(e0, e1, signed, FULL_BITS, _NO_LIMIT, q0, q1)
             _palette(q0, q1, signed, FULL_BITS, _W3, table, pal)
             # indices of this region's texels only (the others' are not read)
-            _pick(pal, pal, subset, _SUBSET_LIMIT[p, region], target, index)
+            _pick(pal, pal, subset, _SUBSET_LIMIT[p, region], target, texel_weight, index)
             _refit(q0, q1, FULL_BITS, _W3, index, subset, region, target, interp, tangent,
-                   signed, table, e0, e1)
+                   texel_weight, signed, table, e0, e1)
         anchor = _ANCHOR2[p] if region else 0
         d0 = d1 = 0.0
         for c in range(3):
@@ -518,14 +522,14 @@ def _quantize_two_region(mode, ends, signed, q):
 
 
 @numba.njit(cache=True)
-def _score_two_region(mode, q, p, target, signed, table, index, pal):
-    """Exact error of mode's endpoints q (4,3) in partition p, the anchors' indices < 4;
-    pal float64 (2,≥8,3) is scratch."""
+def _score_two_region(mode, q, p, target, texel_weight, signed, table, index, pal):
+    """Exact error of mode's endpoints q (4,3) in partition p, the anchors' indices < 4,
+    weighted by texel_weight (16,); pal float64 (2,≥8,3) is scratch."""
     bits = _BITS[mode]
     pal0, pal1 = pal[0, :8], pal[1, :8]
     _palette(q[0], q[1], signed, bits, _W3, table, pal0)
     _palette(q[2], q[3], signed, bits, _W3, table, pal1)
-    return _pick(pal0, pal1, _PARTITIONS[p], _ANCHOR_LIMIT[p], target, index)
+    return _pick(pal0, pal1, _PARTITIONS[p], _ANCHOR_LIMIT[p], target, texel_weight, index)
 
 
 # ---------------------------------------------------------------- packing
@@ -599,17 +603,17 @@ def _smallest(values, k, order):
 
 
 @numba.njit(cache=True)
-def _encode_block(target, interp, tangent, signed, table, o, ends_out, index_out, s):
-    """The best candidate of one block (target, interp, tangent float64 (16,3)) under the
-    Search options o: writes its endpoints int64 (4,3) and indices (16,); returns (error,
-    mode, partition). s: Scratch (q11, e11, qd, index2, estimates, order, moments, sums,
+def _encode_block(target, interp, tangent, texel_weight, signed, table, o, ends_out, index_out, s):
+    """The best candidate of one block (target, interp, tangent float64 (16,3); each texel's
+    error weighted by texel_weight float64 (16,)) under the Search options o: writes its
+    endpoints int64 (4,3) and indices (16,); returns (error, mode, partition). s: Scratch (q11, e11, qd, index2, estimates, order, moments, sums,
     ends2, q2, and those of the functions it calls)."""
     q0, q1, index = s.q11[0], s.q11[1], s.index2[0]
     e0, e1 = s.e11[0], s.e11[1]
-    best = _axis_start(target, interp, tangent, signed, table, o.fractions, q0, q1, index, e0,
-                       e1, s)
+    best = _axis_start(target, interp, tangent, texel_weight, signed, table, o.fractions, q0, q1,
+                       index, e0, e1, s)
     best = _fit_one_region(11, e0, e1, best, o.iterations, o.polish, target, interp, tangent,
-                           signed, table, q0, q1, index, s)
+                           texel_weight, signed, table, q0, q1, index, s)
     ends_out[:] = 0
     ends_out[0], ends_out[1], index_out[:] = q0, q1, index
     mode, partition = 11, 0
@@ -627,7 +631,7 @@ def _encode_block(target, interp, tangent, signed, table, o, ends_out, index_out
         if excess > 1.0 + o.delta_slack and np.isfinite(best):   # (a block gets a mode)
             continue
         err = _fit_one_region(m, e0, e1, np.inf, o.delta_rounds, o.polish, target, interp,
-                              tangent, signed, table, d0, d1, di, s)
+                              tangent, texel_weight, signed, table, d0, d1, di, s)
         if err < best:
             best, mode = err, m
             ends_out[0], ends_out[1], index_out[:] = d0, d1, di
@@ -644,7 +648,8 @@ def _encode_block(target, interp, tangent, signed, table, o, ends_out, index_out
     cont, q = s.ends2, s.q2
     for k in range(o.partitions):
         p = s.order[k]
-        _fit_partition(p, o.fit_iterations, target, interp, tangent, signed, table, cont, s)
+        _fit_partition(p, o.fit_iterations, target, interp, tangent, texel_weight, signed, table,
+                       cont, s)
         stored = 0
         for m in o.two_modes:
             if o.mode_budget and stored == o.mode_budget:
@@ -653,7 +658,7 @@ def _encode_block(target, interp, tangent, signed, table, o, ends_out, index_out
             stored += excess <= 1.0
             if excess > 1.0 + o.two_region_slack and np.isfinite(best):
                 continue
-            err = _score_two_region(m, q, p, target, signed, table, di, s.pal)
+            err = _score_two_region(m, q, p, target, texel_weight, signed, table, di, s.pal)
             if err < best:
                 best, mode, partition = err, m, p
                 ends_out[:], index_out[:] = q, di
@@ -664,10 +669,10 @@ _CHUNK = 64   # blocks per parallel task (each task allocates its Scratch once)
 
 
 @numba.njit(cache=True, parallel=True)
-def _encode_blocks(x, half, signed, log, table, search):
+def _encode_blocks(x, half, weight, signed, log, table, search):
     """`_encode_block` of every sanitized block x float32 (B,16,3) (half: its half bit
-    patterns uint16) under the Search options: the blocks uint8 (B,16), their scored errors
-    float64 (B,) and modes int64 (B,). Each block is encoded alone: the same bytes at any
+    patterns uint16; weight float64 (B,16) its texels' weights) under the Search options:
+    the blocks uint8 (B,16), their scored errors float64 (B,) and modes int64 (B,). Each block is encoded alone: the same bytes at any
     thread count."""
     n = x.shape[0]
     out = np.empty((n, 16), np.uint8)
@@ -679,7 +684,7 @@ def _encode_blocks(x, half, signed, log, table, search):
         for b in range(task * _CHUNK, min(n, (task + 1) * _CHUNK)):
             _block_targets(x[b], half[b], signed, log, target, interp, tangent)
             err[b], mode[b], partition = _encode_block(
-                target, interp, tangent, signed, table, search, s.ends, s.index, s)
+                target, interp, tangent, weight[b], signed, table, search, s.ends, s.index, s)
             _pack_block(mode[b], s.ends, partition, s.index, out[b], s.words)
     return out, err, mode
 
@@ -695,10 +700,11 @@ def encode_scored(x: np.ndarray, *, modes=tuple(range(1, 15)), partitions: int =
                   metric: str = "log", axis_starts: int = 10, iterations: int = 2,
                   polish: bool = True, rounds: int = 1, fit_iterations: int = 2,
                   delta_slack: float = np.inf, delta_budget: int = 0,
-                  two_region_slack: float = np.inf):
+                  two_region_slack: float = np.inf, weights: np.ndarray | None = None):
     """Sanitized blocks float32 (B,16,3) → (blocks uint8 (B,16), each block's error as
     scored float64 (B,), its mode int64 (B,)); options as `encode`, not checked."""
     x = np.ascontiguousarray(x, np.float32)
+    weights = np.ones((len(x), 16)) if weights is None else np.ascontiguousarray(weights, np.float64)
     # Fixed argument types: numba compiles once per type signature (an int skip_below
     # would compile the whole encoder again).
     search = Search(
@@ -707,13 +713,13 @@ def encode_scored(x: np.ndarray, *, modes=tuple(range(1, 15)), partitions: int =
         int(rounds), float(delta_slack), int(delta_budget), int(partitions),
         _by_precision(modes), int(mode_budget), float(two_region_slack),
         float(skip_below), int(fit_iterations))
-    return _encode_blocks(x, x.astype(np.float16).view(np.uint16), bool(signed),
+    return _encode_blocks(x, x.astype(np.float16).view(np.uint16), weights, bool(signed),
                           metric == "log", metric_table(metric), search)
 
 
 def encode(blocks, *, signed: bool = False, metric: str = "log", retry_above: float = np.inf,
            retry: dict | None = None, progress: bool = False, chunk: int = 16384,
-           **options) -> np.ndarray:
+           weights: np.ndarray | None = None, **options) -> np.ndarray:
     """Encode 4×4 blocks float (B,16,3) as BC6H, each block in the best of `modes` (1-14;
     mode 11 is always fitted first, the others start from it, and it counts only if in
     `modes`). Options (`encode_scored`):
@@ -735,7 +741,9 @@ def encode(blocks, *, signed: bool = False, metric: str = "log", retry_above: fl
     Blocks whose error is still above `retry_above` are encoded again with the options
     `retry` (a wider search) and keep the better of the two: the error of an image sits in
     few blocks (on the benchmark's HDR images the worst 5% hold three quarters of it).
-    Blocks go through in chunks of `chunk` (a progress bar if `progress`).
+    Blocks go through in chunks of `chunk` (a progress bar if `progress`). weights float
+    (B,16), finite and ≥ 0, or None (all 1): how much each texel's error counts (the scored
+    errors above are the weighted sums; a texel of weight 0 only takes its nearest index).
     Values BC6H cannot hold are replaced and warned about (bc6h.sanitize). Returns uint8
     (B,16); the same input and options give the same bytes (each block is encoded alone).
     """
@@ -746,15 +754,16 @@ def encode(blocks, *, signed: bool = False, metric: str = "log", retry_above: fl
         check_options(metric=metric, **each)
     x, counts = bc6h.sanitize(blocks, signed=signed)
     bc6h.warn_counts(counts)
+    weights = np.ones((len(x), 16)) if weights is None else bc6h.check_weights(weights, len(x))
     data = np.empty((len(x), 16), np.uint8)
     for start in tqdm(range(0, len(x), chunk), desc="BC6H", unit="chunk",
                       disable=None if progress else True):
-        part = x[start:start + chunk]
-        out, err, _ = encode_scored(part, signed=signed, metric=metric, **options)
+        part, weight = x[start:start + chunk], weights[start:start + chunk]
+        out, err, _ = encode_scored(part, signed=signed, metric=metric, weights=weight, **options)
         hard = np.flatnonzero(err > retry_above) if retry is not None else []
         if len(hard):
             again, err_again, _ = encode_scored(part[hard], signed=signed, metric=metric,
-                                                **retry)
+                                                weights=weight[hard], **retry)
             better = err_again < err[hard]
             out[hard[better]] = again[better]
         data[start:start + len(part)] = out

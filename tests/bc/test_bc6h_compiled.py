@@ -33,6 +33,34 @@ def test_every_mode_decodes_as_scored(signed, metric):
     assert len(seen_partitions) >= 24     # the partition ranking reaches most of the 32
 
 
+def test_weighted_encode_scores_the_weighted_error_and_lowers_it(mixed_blocks):  # noqa: F811
+    """With texel weights (a few heavy texels, some zero) the default preset's scored errors
+    are the weighted errors of what bcdec decodes, its total weighted error is below that of
+    the same preset without weights, all-ones weights give the unweighted bytes, and bad
+    weights are one clear error."""
+    rng = np.random.default_rng(4)
+    weights = rng.choice([0.0, 1.0, 1.0, 30.0], size=(len(mixed_blocks), 16))
+    x, _ = bc6h.sanitize(mixed_blocks)
+    options = {k: v for k, v in PRESETS["default"][1].items() if "retry" not in k}
+    data, err, _ = bc6h_compiled.encode_scored(x, weights=weights, **options)
+    decoded = bcdec(data, False).view(np.float16).astype(np.float64)
+    per_texel = np.sum((np.log2(1 + decoded) - np.log2(1 + x.astype(np.float64))) ** 2, axis=2)
+    np.testing.assert_allclose(err, np.sum(weights * per_texel, axis=1), rtol=1e-9, atol=1e-12)
+
+    def weighted_total(encoded):
+        d = bcdec(encoded, False).view(np.float16).astype(np.float64)
+        return np.sum(weights * np.sum((np.log2(1 + d) - np.log2(1 + x.astype(np.float64))) ** 2, axis=2))
+
+    plain = bc6h_compiled.encode(mixed_blocks, **PRESETS["default"][1])
+    weighted = bc6h_compiled.encode(mixed_blocks, weights=weights, **PRESETS["default"][1])
+    assert weighted_total(weighted) < 0.9 * weighted_total(plain)
+    ones = bc6h_compiled.encode(mixed_blocks, weights=np.ones((len(x), 16)), **PRESETS["default"][1])
+    np.testing.assert_array_equal(ones, plain)
+    for bad in (weights[:, :8], np.where(weights > 1, np.nan, weights), -weights):
+        with pytest.raises(JaxlmError, match="weights must"):
+            bc6h_compiled.encode(mixed_blocks, weights=bad, **PRESETS["default"][1])
+
+
 def test_pack_block_agrees_with_pack():
     rng = np.random.default_rng(5)
     out = np.empty(16, np.uint8)
@@ -77,7 +105,8 @@ def test_presets_never_worse_than_mode11_and_pay(mixed_blocks):  # noqa: F811
 
 def test_polish_matches_the_texel_sum():
     """The ±1 polish, which sums each candidate's error per index in use, picks the pair a
-    direct per-texel sum over all nine candidates picks (indices fixed, per channel)."""
+    direct per-texel sum over all nine candidates picks (indices fixed, per channel), with
+    texel weights (some zero) in a third of the trials."""
     rng = np.random.default_rng(9)
     table = bc6h_compiled.metric_table("log")
     scratch = bc6h_compiled._scratch()
@@ -88,9 +117,10 @@ def test_polish_matches_the_texel_sum():
         q0, q1 = rng.integers(0, top + 1, (2, 3))
         index = rng.integers(0, 16, 16) if trial % 2 else rng.integers(5, 9, 16)
         target = np.log2(1 + rng.uniform(0, 2e4, (16, 3)))
+        texel_weight = np.ones(16) if trial % 3 else rng.uniform(0, 50, 16) * (rng.random(16) < 0.7)
         got0, got1 = q0.copy(), q1.copy()
         bc6h_compiled._polish(got0, got1, bits, index, np.full(3, -1, np.int64), target,
-                              False, table, scratch)
+                              texel_weight, False, table, scratch)
         for c in range(3):
             best = None
             for a in (-1, 0, 1):
@@ -99,7 +129,7 @@ def test_polish_matches_the_texel_sum():
                     u0, u1 = (layout.unquantize(np.array([v]), bits, False)[0].astype(np.int64)
                               for v in (c0, c1))
                     v = (u0 * (64 - weights[index]) + u1 * weights[index] + 32) >> 6
-                    err = np.sum((table[(v * 31) >> 6] - target[:, c]) ** 2)
+                    err = np.sum(texel_weight * (table[(v * 31) >> 6] - target[:, c]) ** 2)
                     if best is None or err < best[0] * (1 - 1e-12):
                         best = (err, c0, c1)
             assert (got0[c], got1[c]) == best[1:], (trial, c)

@@ -6,11 +6,12 @@ For one bake and layout (the merge and blocks stages run once), every row encode
 lighting maps of the same packed atlas:
 - "before": jaxlm.bc.encode_texture on the packed linear means, every pixel weighted 1 (the
   encode loop of `jaxlm optimize` before jaxlm.bc.texel_refine);
-- "reads, mode 11": texel_refine.encode_read with steps 0, no polish and all_modes None (the
+- "reads, mode 11": texel_refine.encode_read with steps 0, no polish and all_modes False (the
   weighted mode-11 encoder only);
 - "refine K": texel_refine.refine from the "reads, mode 11" blocks, K Adam steps then POLISH
-  rounds of the exact polish (K = 0: the polish alone), without the all-mode candidate;
-- "reads + all modes": texel_refine.encode_read with its all-mode candidate per block.
+  rounds of the exact polish (K = 0: the polish alone), without the all-mode encoder;
+- "reads + all modes": texel_refine.encode_read as `jaxlm optimize` runs it: the compiled
+  encoder of every mode, weighted by the reads (texel_refine.READ_ENCODER).
 The row `jaxlm optimize` runs (texel_refine's defaults) is marked *.
 Per row: seconds (the eight maps: encode, or encode + refine; after a warm-up that compiles), the weighted loss Σ w·(m(d) − ȳ)²
 summed over the maps, each map's texel RMSLE as report.json measures it (every texel against
@@ -123,7 +124,7 @@ def run(baked: Baked, layout: str, eps: float, steps, render=None, padding_weigh
     rows.append(row("before", seconds, baked, packing, before, loss(before), render))
     values = {t: baked.texels[:, texture_columns(t)][reads.rows] for t in LIGHTING}
     fitted, encode_seconds = timed_maps(lambda t: texel_refine.encode_read(images[t], values[t], reads, weights,
-                                                                           steps=0, polish_rounds=0, all_modes=None))
+                                                                           steps=0, polish_rounds=0, all_modes=False))
     rows.append(row("reads, mode 11", encode_seconds, baked, packing, fitted, loss(fitted), render))
     default = (texel_refine.DEFAULT_STEPS, texel_refine.DEFAULT_POLISH_ROUNDS)
     for k in steps:

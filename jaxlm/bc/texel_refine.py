@@ -16,16 +16,16 @@ counts once, a pixel standing for 5,000 texels weighs 5,000) and ȳ_p their weig
 (`pixel_targets`; the stored value 2^ȳ − 1, the texels' mean in log space, not the merge's
 linear mean). The sum over the ten maps separates per map (direction maps stay BC7). So:
 
-1. `encode_read` encodes a map with the BC6H mode-11 encoder (jaxlm.bc.bc6h) on those
-   targets and weights: the encoder's objective is then exactly that error;
-2. `refine` continues from encoded blocks with `steps` of optax Adam on the same weighted
-   loss (straight-through estimators for the index choice and the quantization, as the
+1. `encode_read` encodes a map with the compiled BC6H encoder of every mode
+   (jaxlm.bc.bc6h_compiled with READ_ENCODER: two-region modes hold the chart edges and
+   shadow edges that one mode-11 line cannot) on those targets, each texel's error weighted
+   by w_p: the encoder's objective is then exactly that error;
+2. `refine` (steps > 0, off in `jaxlm optimize`) continues from the weighted mode-11 blocks
+   of the JAX encoder (jaxlm.bc.bc6h) with `steps` of optax Adam on the same weighted loss
+   (straight-through estimators for the index choice and the quantization, as the
    encoder's own refinement), then exact ±1 endpoint polish. Every candidate is scored with
-   the exact decode and each block keeps its best, so no step makes the output worse;
-3. `encode_read` also encodes the targets with every BC6H mode (jaxlm.bc.encoding's
-   `ALL_MODES_PRESET`, unweighted: two-region modes hold the chart edges and shadow edges that
-   one mode-11 line cannot), and each block keeps whichever of the two has the lower
-   weighted error, scored with the exact decode.
+   the exact decode and each block keeps its best, so no step makes the output worse; each
+   block then keeps the better of that and 1.
 
 Jitted in fixed-size chunks (one compilation per run). Deterministic. `jaxlm optimize` runs
 `encode_read` with refinement off (DEFAULT_STEPS: its gain is small for its time, measured).
@@ -41,7 +41,7 @@ import jax.numpy as jnp
 import numpy as np
 from tqdm import tqdm
 
-from jaxlm.bc import bc6h, blocks_to_image, encode_texture, encoding, image_to_blocks
+from jaxlm.bc import bc6h, bc6h_compiled, blocks_to_image, encode_texture, encoding, image_to_blocks
 from jaxlm.contracts.arrays import fill_index
 from jaxlm.contracts.dds import BC6H_UF16, EncodedTexture
 from jaxlm.contracts.errors import JaxlmError
@@ -59,8 +59,12 @@ CHUNK = 16384
 # a straight chart edge 1/8 of the weight an interior texel gets, integrated over the chart
 # (the tent's ∫ over the half texel beyond the edge); benchmarks/refine.py --padding-weight.
 PADDING_WEIGHT = 0.125
-# The all-mode candidate of `encode_read` (jaxlm.bc.encoding.PRESETS); None: mode 11 alone.
-ALL_MODES_PRESET = "default"
+# The encoder of `encode_read`: jaxlm.bc.encoding's default preset with every axis start and two
+# refit rounds per one-region mode. On the 1024² monastery's optimized layout (8 lighting maps):
+# weighted loss 215.4 in 0.61 s, against 219.4 in 0.35 s for the default preset and 211.9 in
+# 4.0 s for what it replaced (the weighted JAX mode-11 encoder and the unweighted default preset,
+# the better per block); 8 refit iterations instead of 2 gain 0.3 % more.
+READ_ENCODER = dict(encoding.PRESETS["default"][1], axis_starts=10, iterations=2, rounds=2)
 
 
 @dataclass
@@ -143,24 +147,35 @@ def pixel_targets(values: np.ndarray, reads: Reads, unread: np.ndarray) -> np.nd
 
 def encode_read(image: np.ndarray, values: np.ndarray, reads: Reads, weights: np.ndarray | None = None,
                 *, steps: int = DEFAULT_STEPS, polish_rounds: int = DEFAULT_POLISH_ROUNDS,
-                all_modes: str | None = ALL_MODES_PRESET, progress: bool = False) -> EncodedTexture:
+                all_modes: bool = True, progress: bool = False) -> EncodedTexture:
     """One lighting map of a packed atlas encoded for its reads and refined.
 
     image float32 (H', W', 3): the packed map as laid out (its value stays where no read
     lands); values float (K, 3): the baked value of every read; weights: `read_weights`
     (computed when None); steps, polish_rounds: `refine`'s (both 0: no refinement);
-    all_modes: the preset of the all-mode candidate (module doc, 3), None for mode 11 alone.
+    all_modes: READ_ENCODER (module doc, 1); False: the JAX mode-11 encoder alone.
     Returns the BC6H UF16 EncodedTexture.
     """
     weights = read_weights(reads) if weights is None else weights
     target = pixel_targets(values, reads, image)
-    encoded = encode_texture(target, "lighting", weights=texel_blocks(weights), progress=progress)
-    if steps or polish_rounds:
-        encoded = refine(encoded, target, weights, steps=steps, polish_rounds=polish_rounds, progress=progress)
-    if all_modes is not None:
-        other = encoding.encode_blocks(image_to_blocks(target), all_modes, progress=progress)
-        encoded = _blockwise_best(encoded, other, target, weights)
-    return encoded
+    refined = None
+    if not all_modes or steps or polish_rounds:
+        refined = encode_texture(target, "lighting", weights=texel_blocks(weights), progress=progress)
+        if steps or polish_rounds:
+            refined = refine(refined, target, weights, steps=steps, polish_rounds=polish_rounds, progress=progress)
+    if not all_modes:
+        return refined
+    # The compiled encoder's thresholds (skip_below, retry_above) are on one texel's scale:
+    # the weights are scaled to a mean of 1 over the pixels read (no choice within a block moves).
+    read = weights[weights > 0]
+    scale = 1.0 / float(read.mean(dtype=np.float64)) if len(read) else 1.0
+    clean, stats = bc6h.sanitize(target)
+    bc6h.warn_counts(stats, "encode_read")
+    data = bc6h_compiled.encode(image_to_blocks(clean), progress=progress, weights=texel_blocks(weights) * scale,
+                                **READ_ENCODER).reshape(-1)
+    h, w = weights.shape
+    encoded = EncodedTexture(data, BC6H_UF16, w, h, "lighting", stats=stats)
+    return encoded if refined is None else _blockwise_best(refined, data.reshape(-1, 16), target, weights)
 
 
 def block_losses(data: np.ndarray, target: np.ndarray, weights: np.ndarray) -> np.ndarray:

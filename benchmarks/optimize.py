@@ -87,13 +87,16 @@ def layout_table(baked: Path, repeats: int, seed: int, layouts=LAYOUTS) -> list[
 
 def old_new_table(baked: Path, repeats: int, seed: int, layouts, tree: Path) -> None:
     """Each layout run by the baseline tree's code and this tree's, alternated (--baseline):
-    median wall time and peak memory per side, their ratios, and whether the two wrote the
-    same files (every OUT file but report.json, byte for byte)."""
+    median wall time and peak memory per side, their ratios, the encode stage's seconds, the
+    errors (mean lighting RMSLE, worst map / mean, shaded error) and bytes (one config
+    resident) each wrote, and whether the two wrote the same files (every OUT file but
+    report.json, byte for byte)."""
     print(f"\n## old against new: {baked.name} (old: the --baseline revision, new: this tree; "
           f"{repeats} runs each, alternated; medians)")
-    print("| layout | old wall s | new wall s | new / old | old peak GB | new peak GB | new / old | shipped old → new "
-          "| same files |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("| layout | old wall s | new wall s | new / old | old peak GB | new peak GB | new / old | encode s old → new "
+          "| mean RMSLE old → new | worst/mean old → new | shaded error old → new | bytes one config old → new "
+          "| shipped old → new | same files |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     with tempfile.TemporaryDirectory(prefix="jaxlm-bench-") as tmp:
         for layout in layouts:
             runs = {tree: [], None: []}
@@ -107,10 +110,16 @@ def old_new_table(baked: Path, repeats: int, seed: int, layouts, tree: Path) -> 
             files = sorted(f.name for f in (Path(tmp) / f"{layout}_new").iterdir() if f.name != "report.json")
             same = all((Path(tmp) / f"{layout}_old" / f).read_bytes() == (Path(tmp) / f"{layout}_new" / f).read_bytes()
                        for f in files)
+            old, new = runs[tree][-1][2], runs[None][-1][2]
+            pair = lambda f: f"{f(old)} → {f(new)}"  # noqa: E731
             print(f"| {layout} | {wall[tree]:.1f} | {wall[None]:.1f} | {wall[None] / wall[tree]:.2f}x "
                   f"| {peak[tree]:.2f} | {peak[None]:.2f} | {peak[None] / peak[tree]:.2f}x "
-                  f"| {runs[tree][-1][2]['layout']} → {runs[None][-1][2]['layout']} | {'yes' if same else 'no'} |",
-                  flush=True)
+                  f"| {pair(lambda r: format(r['times_s']['encode'], '.1f'))} "
+                  f"| {pair(lambda r: format(r['mean_rmsle_lighting'], '.5f'))} "
+                  f"| {pair(lambda r: format(r['worst_vs_mean_lighting'], '.2f'))} "
+                  f"| {pair(lambda r: format(r['shaded_dlog2']['max'], '.5f'))} "
+                  f"| {pair(lambda r: format(r['bytes']['total_one'], ','))} "
+                  f"| {pair(lambda r: r['layout'])} | {'yes' if same else 'no'} |", flush=True)
 
 
 def print_layouts(name: str, rows: list[dict]) -> None:

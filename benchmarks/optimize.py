@@ -48,15 +48,16 @@ from jaxlm.contracts.baked import Baked
 from jaxlm.studies.bc_blocks import lighting_rmsle
 from jaxlm.studies.data import monastery_bake
 
-LAYOUTS = ("identity", "sorted", "optimized", "blocks", "auto")
-WARM_UP_TEXELS = 20_000   # --baseline: the synthetic bake each tree runs once first, untimed   # auto: the default choice (report.json "choice")
+LAYOUTS = ("identity", "sorted", "optimized", "blocks", "auto")   # auto: the default choice (report.json "choice")
+WARM_UP_TEXELS = 20_000   # --baseline: the synthetic bake each tree runs once first, untimed
 
 
-def run_child(baked: Path, out: Path, layout: str, seed: int, tree: Path | None = None) -> tuple[float, float, dict]:
-    """(wall s, peak RSS GB, report) of one `jaxlm optimize` child process, by this tree's code
-    or (tree) by a --baseline worktree's."""
+def run_child(baked: Path, out: Path, layout: str, seed: int, tree: Path | None = None,
+              flags=()) -> tuple[float, float, dict]:
+    """(wall s, peak RSS GB, report) of one `jaxlm optimize` child process (with the extra
+    command-line flags), by this tree's code or (tree) by a --baseline worktree's."""
     cmd = [sys.executable, "-m", "jaxlm", "optimize", str(Path(baked).resolve()), "-o", str(Path(out).resolve()),
-           "--layout", layout, "--seed", str(seed), "-q"]
+           "--layout", layout, "--seed", str(seed), "-q", *flags]
     t = time.perf_counter()
     child = subprocess.Popen(cmd, env=dict(os.environ, PYTHONPATH=str(tree)) if tree else None, cwd=tree)
     _, status, usage = os.wait4(child.pid, 0)
@@ -67,11 +68,11 @@ def run_child(baked: Path, out: Path, layout: str, seed: int, tree: Path | None 
     return wall, usage.ru_maxrss / 2**20, json.loads((out / "report.json").read_text())
 
 
-def layout_table(baked: Path, repeats: int, seed: int, layouts=LAYOUTS) -> list[dict]:
+def layout_table(baked: Path, repeats: int, seed: int, layouts=LAYOUTS, flags=()) -> list[dict]:
     rows = []
     with tempfile.TemporaryDirectory(prefix="jaxlm-bench-") as tmp:
         for layout in layouts:
-            runs = [run_child(baked, Path(tmp) / layout, layout, seed) for _ in range(repeats)]
+            runs = [run_child(baked, Path(tmp) / layout, layout, seed, flags=flags) for _ in range(repeats)]
             walls = [r[0] for r in runs]
             report = runs[-1][2]
             rows.append({"layout": layout, "wall": statistics.median(walls), "peak_gb": max(r[1] for r in runs),
@@ -85,7 +86,7 @@ def layout_table(baked: Path, repeats: int, seed: int, layouts=LAYOUTS) -> list[
     return rows
 
 
-def old_new_table(baked: Path, repeats: int, seed: int, layouts, tree: Path) -> None:
+def old_new_table(baked: Path, repeats: int, seed: int, layouts, tree: Path, flags=()) -> None:
     """Each layout run by the baseline tree's code and this tree's, alternated (--baseline):
     median wall time and peak memory per side, their ratios, the encode stage's seconds, the
     errors (mean lighting RMSLE, worst map / mean, shaded error) and bytes (one config
@@ -102,7 +103,7 @@ def old_new_table(baked: Path, repeats: int, seed: int, layouts, tree: Path) -> 
             runs = {tree: [], None: []}
             for side in alternated(tree, None, repeats):
                 out = Path(tmp) / f"{layout}_{'old' if side else 'new'}"
-                runs[side].append(run_child(baked, out, layout, seed, side))
+                runs[side].append(run_child(baked, out, layout, seed, side, flags))
                 print(f"done {layout} ({'old' if side else 'new'}): {runs[side][-1][0]:.1f} s, "
                       f"{runs[side][-1][1]:.2f} GB", flush=True)
             wall = {k: statistics.median(r[0] for r in v) for k, v in runs.items()}
@@ -233,7 +234,10 @@ def main() -> None:
     p.add_argument("--baseline", metavar="REV", help="instead of the layout table: each layout by the code of git "
                    "revision REV and by this tree's, --repeats runs each, alternated (after one untimed run of "
                    "each on a small synthetic bake, for numba's caches)")
+    p.add_argument("--no-fallback", action="store_true",
+                   help="pass --no-fallback: time the layout itself, not the identity and blocks checks of a loser")
     args = p.parse_args()
+    flags = ("--no-fallback",) if args.no_fallback else ()
     print(f"# jaxlm optimize benchmark ({os.cpu_count()} CPUs, {time.strftime('%Y-%m-%d %H:%M')})"
           + (f"; baseline {args.baseline}" if args.baseline else ""))
     with tempfile.TemporaryDirectory(prefix="jaxlm-bench-data-") as tmp, contextlib.ExitStack() as stack:
@@ -247,9 +251,9 @@ def main() -> None:
                 run_child(warm_up, Path(tmp) / "warm_up", "auto", args.seed, side)
         for path in paths:
             if args.baseline:
-                old_new_table(path, args.repeats, args.seed, args.layouts, tree)
+                old_new_table(path, args.repeats, args.seed, args.layouts, tree, flags)
                 continue
-            print_layouts(path.name, layout_table(path, args.repeats, args.seed, args.layouts))
+            print_layouts(path.name, layout_table(path, args.repeats, args.seed, args.layouts, flags))
             if args.steps:
                 step_table(path, args.seed)
 

@@ -16,6 +16,7 @@ without padding, the only way it fits; `Unwrap.layout` says which was used.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -66,6 +67,7 @@ class Layout:
     block_align: bool
 
 
+XATLAS_SETTLE_S = 0.01   # after each xatlas run (`_pack`)
 # Preferred first; the fallback only when a level has more charts than the atlas has blocks.
 LAYOUTS = (Layout(padding=1, block_align=True), Layout(padding=0, block_align=False))
 
@@ -86,6 +88,10 @@ def _pack(vertices: np.ndarray, faces: np.ndarray, texels_per_unit: float, resol
     # Charts larger than the atlas are scaled down rather than failing to pack.
     pack.max_chart_size = max(4, int(resolution) - 4 * layout.padding - 4) if resolution else 0
     atlas.generate(xatlas.ChartOptions(), pack)
+    # xatlas's destructor (when Python drops the Atlas) wakes its worker threads without their
+    # mutex, so a worker still on its way back to sleep misses the wake-up and the join hangs
+    # for ever (seen once, in CI under load). A pause lets the workers park first.
+    time.sleep(XATLAS_SETTLE_S)
     return atlas
 
 

@@ -111,17 +111,14 @@ def encode_image(image: np.ndarray, *, quality: str = "default", mips: bool = Tr
 
 
 def encode_blocks(blocks: np.ndarray, quality: str, *, signed: bool = False,
-                  progress: bool = False, weights: np.ndarray | None = None) -> np.ndarray:
+                  progress: bool = False) -> np.ndarray:
     """4×4 blocks float (B,16,3) → BC6H uint8 (B,16) with the encoder and options of the
-    `quality` preset (PRESETS); weights float (B,16) or None: how much each texel's error
-    counts (the compiled presets only)."""
+    `quality` preset (PRESETS)."""
     if quality not in PRESETS:
         raise JaxlmError(f"encode: quality must be one of {tuple(PRESETS)}, got {quality!r}")
     encoder, options = PRESETS[quality]
     if encoder == "compiled":
-        return bc6h_compiled.encode(blocks, signed=signed, progress=progress, weights=weights, **options)
-    if weights is not None:
-        raise JaxlmError(f"encode: the {quality!r} preset takes no texel weights")
+        return bc6h_compiled.encode(blocks, signed=signed, progress=progress, **options)
     return bc6h_modes.encode(blocks, signed=signed, progress=progress, **options)
 
 

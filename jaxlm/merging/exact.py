@@ -5,10 +5,11 @@ array finds the texels within the rule's window of p (|x_k - p_k| <= eps|p_k| + 
 windows are intersected, and members are dropped (the worst first) until the group satisfies
 the rule against its own mean. Merged texels take no part in later groups.
 
-All 30 sorted arrays live in one uint64 array of (channel << 32 | order-preserving float
-key). Of the 60 binary searches of one seed, all but two go to a sketch of every
-SKETCH_STRIDE-th key (small enough to stay in cache: a search in the whole array waits on
-memory at every step), which finds the narrowest window to within SKETCH_STRIDE at each end;
+All 30 sorted arrays live in one uint32 array of order-preserving float keys, channel after
+channel. Of the 60 binary searches of one seed, all but two go to a sketch of every
+SKETCH_STRIDE-th key, held as channel << 32 | key so that one search covers every channel
+(small enough to stay in cache: a search in the whole array waits on memory at every step),
+which finds the narrowest window to within SKETCH_STRIDE at each end;
 the exact search then runs in that channel only, in the stride the sketch found. The
 intersection scans that window only and checks the other channels directly; its texels are
 taken in id order, so the groups do not depend on which channel's window was scanned.
@@ -86,10 +87,10 @@ class SortedChannels:
     def _positions(self, k: np.ndarray, key: np.ndarray, rough: np.ndarray) -> np.ndarray:
         """int64 (S,): where each key (uint32) would go in its channel k, given rough, where it
         goes in the sketch: in the stride before that sketch entry, and in channel k's L."""
-        lo = np.maximum((rough - 1) * SKETCH_STRIDE, k * self.length)
-        hi = np.minimum(rough * SKETCH_STRIDE + 1, (k + 1) * self.length)
         if len(self.keys) == 0:
             return np.zeros(len(key), np.int64)
+        lo = np.maximum((rough - 1) * SKETCH_STRIDE, k * self.length)
+        hi = np.minimum(rough * SKETCH_STRIDE + 1, (k + 1) * self.length)
         span = lo[:, None] + np.arange(SKETCH_STRIDE + 1)
         below = (self.keys[np.minimum(span, len(self.keys) - 1)] < key[:, None]) & (span < hi[:, None])
         return lo + below.sum(axis=1)

@@ -83,7 +83,7 @@ from jaxlm.contracts.optimized import BLOCKS, IDENTITY, KIND, Optimized, build_i
 from jaxlm.contracts.stages import Stages
 from jaxlm.blocks import shared
 from jaxlm.blocks.layout import grid_shape
-from jaxlm.merging import criterion
+from jaxlm.merging import criterion, exact
 
 AUTO = "auto"   # choose the layout and eps (`choose`)
 LAYOUTS = (AUTO, "optimized", "sorted", "identity", BLOCKS)
@@ -95,7 +95,7 @@ CHOICE_EPS = (0.005, 0.01, 0.02, 0.04)   # the eps `choose` tries (the rate-dist
 # With neither budget nor max error: the worst lighting map's RMSLE may be at most BALANCE x
 # the mean (or identity's own ratio, if larger).
 BALANCE = 1.5
-BLOCK_MERGE_METHOD = "exact"   # the blocks layout's merge of whole blocks (module doc)
+BLOCK_MERGE_METHOD = "exact"   # what the blocks layout merges whole blocks with (`share_blocks`; report.json)
 REL_FLOOR = 1e-3
 BASIS_MAPS = ("b0", "b1", "b2")   # the maps the runtime blends (jaxlm.rendering sits above this layer)
 BC_BLOCK_BYTES = 16   # one 4x4 block of BC6H or BC7
@@ -300,6 +300,21 @@ class BlockSharing:
     stats: dict
 
 
+def uniform_block_keys(values: np.ndarray, eps: float, abs_tol: float,
+                       chunk: int = 1 << 15) -> tuple[np.ndarray, np.ndarray]:
+    """The blocks merge's keys, made in place of values float32 (L, 16, 30): (keys float32
+    (L, 480), a view of values, uniform bool (L,)), `shared.collapse_uniform` on `chunk`
+    blocks at a time, so that its float64 temporaries are those of a chunk (of all 12 M
+    texels at once, ~12 GB)."""
+    uniform = np.empty(len(values), bool)
+    for a in range(0, len(values), chunk):
+        part = values[a:a + chunk]
+        means = part.mean(axis=1, dtype=np.float64)
+        uniform[a:a + chunk] = criterion.members_ok(part, means[:, None, :], eps, abs_tol).all(axis=1)
+        part[:] = shared.collapse_uniform(part, means, uniform[a:a + chunk]).reshape(part.shape)
+    return values.reshape(len(values), -1), uniform
+
+
 def share_blocks(baked: Baked, *, eps: float, abs_tol: float, seed: int,
                  progress: bool) -> tuple[Merged, BlockSharing]:
     """The blocks layout's merge stage (module doc): the texels' Merged (group: the packed
@@ -312,13 +327,10 @@ def share_blocks(baked: Baked, *, eps: float, abs_tol: float, seed: int,
     reachable = shared.reachable_pixels(baked.texel_xy, tapped_pixels(baked), baked.atlas_size, size)
     reach = shared.atlas_blocks(reachable[..., None])[..., 0]                              # (B, 16)
     live = reach.any(axis=1)
-    values = texels[rows[live]]                                                            # (L, 16, 30)
-    means = values.mean(axis=1, dtype=np.float64)
-    uniform = criterion.members_ok(values, means[:, None, :], eps, abs_tol).all(axis=1)
-    keys = shared.collapse_uniform(values, means, uniform)
-    del values
-    live_unique = jaxlm.merging.merge(keys, method=BLOCK_MERGE_METHOD, eps=eps, abs_tol=abs_tol, seed=seed,
-                                      progress=progress).group
+    keys, uniform = uniform_block_keys(texels[rows[live]], eps, abs_tol)                  # (L, 480)
+    # The exact merge indexes the blocks by their mean texel (pool: 16x less index memory).
+    live_unique = exact.exact_merge(keys, eps=eps, abs_tol=abs_tol, seed=seed, progress=progress, pool=blocks.BLOCK)
+    del keys
     unique = np.full(len(rows), live_unique[0], np.int64)   # an unreachable block may point anywhere
     unique[live] = live_unique
     block, position = shared.texel_blocks(baked.texel_xy, grid[0])

@@ -12,11 +12,21 @@ SKETCH_STRIDE-th key, held as channel << 32 | key so that one search covers ever
 which finds the narrowest window to within SKETCH_STRIDE at each end;
 the exact search then runs in that channel only, in the stride the sketch found. The
 intersection scans that window only and checks the other channels directly; its texels are
-taken in id order, so the groups do not depend on which channel's window was scanned.
+taken in id order, so the groups do not depend on which channel's window was scanned. The
+scan is compiled (`_scan`), and so is a seed that is a group of its own, most of them; a
+seed with candidates goes back to numpy's `prune`.
+
+Rows of P positions (the blocks layout's 4x4 blocks: 16 positions x 30 channels, `pool=16`)
+are indexed by their mean over the positions instead: a row within the rule of a seed at every
+position is within the mean of the allowed widths in the mean (|mean(x - s)| <= mean|x - s|), so
+the windows still hold every candidate, and the scan checks all P x C values. The groups are the
+same; the index is P times smaller (at 12 M texels, 0.24 GB instead of 3.8 GB) and a seed
+searches C channels, not P x C.
 """
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 from tqdm import tqdm
 
@@ -116,20 +126,88 @@ def prune(x: np.ndarray, eps: float, abs_tol: float) -> np.ndarray:
         keep[rows[np.argsort(-ratio, kind="stable")[:n_drop]]] = False
 
 
+def pooled_windows(seeds: np.ndarray, centre: np.ndarray, eps: float, abs_tol: float,
+                   pool: int) -> tuple[np.ndarray, np.ndarray]:
+    """(low, high) float64 (S, C / pool): the windows, in the index of means over `pool`
+    positions (module doc), that hold every row within the rule of each seed.
+
+    seeds: float64 (S, C) rows of pool positions x C / pool channels (position-major);
+    centre: float64 (S, C / pool) their means over the positions. The reach, the mean of the
+    allowed widths, is widened by 1e-9 of the values' scale: float64 rounding of the means and
+    sums is ~1e-15 of it, and a superset only costs a few more rows to check.
+    """
+    half = criterion.allowed(seeds, eps, abs_tol).reshape(len(seeds), pool, -1)
+    scale = np.abs(seeds).reshape(half.shape).mean(axis=1)
+    reach = half.mean(axis=1)
+    reach += 1e-9 * (scale + reach)
+    return centre - reach, centre + reach
+
+
+@numba.njit(cache=True, inline="always")
+def _compact_due(length: int, n_alive: int) -> bool:
+    return n_alive > 0 and length > 2 * n_alive + 1024
+
+
+@numba.njit(cache=True)
+def _scan(ids, starts, stops, order, positions, b, alive, texels, eps, abs_tol, group, next_id, n_alive,
+          length, found):
+    """Take the batch's seeds order[positions[b:]] in turn: a seed with no other alive texel
+    within the rule (float64: |x - p| <= eps |p| + abs_tol) in its window [starts, stops) of
+    ids is a group of its own (group, alive updated in place). Returns (b', count, next_id,
+    n_alive) after the seed b' - 1 that has `count` > 0 such texels (in found[:count], window
+    order: the caller prunes and groups it), or after which the index is due for compaction,
+    or at the batch's end (b' = len(positions), count 0)."""
+    n_channels = texels.shape[1]
+    while b < len(positions):
+        i = order[positions[b]]
+        start, stop = starts[b], stops[b]
+        b += 1
+        if not alive[i]:
+            continue
+        count = 0
+        for at in range(start, stop):
+            c = ids[at]
+            if c == i or not alive[c]:
+                continue
+            ok = True
+            for k in range(n_channels):
+                p = np.float64(texels[i, k])
+                if not abs(np.float64(texels[c, k]) - p) <= eps * abs(p) + abs_tol:
+                    ok = False
+                    break
+            if ok:
+                found[count] = c
+                count += 1
+        if count:
+            return b, count, next_id, n_alive
+        group[i] = next_id
+        next_id += 1
+        alive[i] = False
+        n_alive -= 1
+        if _compact_due(length, n_alive):
+            break
+    return b, 0, next_id, n_alive
+
+
 def exact_merge(texels: np.ndarray, *, eps: float, abs_tol: float, seed: int,
-                progress: bool = True) -> np.ndarray:
+                progress: bool = True, pool: int = 1) -> np.ndarray:
     """int32 (N,) group id per texel (0..M-1 in the order the seeds were taken).
 
     texels: float32 (N, C). Seeded: the order in which unprocessed texels are taken as seeds
     is a permutation drawn from `seed`. The result is valid (checked and, where float
-    rounding of the mean disagrees with the final validator, repaired).
+    rounding of the mean disagrees with the final validator, repaired). pool: each row is
+    `pool` positions of C / pool channels, position-major, and the index holds their means
+    (module doc; the same groups as pool=1, with a pool times smaller index).
     """
     n = len(texels)
     group = np.full(n, -1, np.int64)
     if n == 0:
         return group.astype(np.int32)
+    if pool < 1 or texels.shape[1] % pool:
+        raise ValueError(f"pool {pool} must divide the {texels.shape[1]} channels")
     alive = np.ones(n, bool)
-    index = SortedChannels(texels)
+    pooled = texels.reshape(n, pool, -1).mean(axis=1, dtype=np.float64) if pool > 1 else None
+    index = SortedChannels(texels if pooled is None else pooled.astype(np.float32))
     order = np.random.default_rng(seed).permutation(n)
     next_id = 0
     n_alive = n
@@ -142,28 +220,30 @@ def exact_merge(texels: np.ndarray, *, eps: float, abs_tol: float, seed: int,
             positions = at + np.flatnonzero(alive[order[at:at + WINDOW_BATCH]])
             at += WINDOW_BATCH
             seeds = texels[order[positions]].astype(np.float64)
-            half = criterion.allowed(seeds, eps, abs_tol)
-            starts, stops = index.windows(seeds - half, seeds + half)
-            for position, p, start, stop in zip(positions, seeds, starts, stops):
-                i = order[position]
-                if not alive[i]:
-                    continue
-                cand = np.sort(index.ids[start:stop])
-                cand = cand[alive[cand]]
-                cand = cand[criterion.members_ok(texels[cand], p, eps, abs_tol)] if len(cand) > 1 else cand
-                # The seed first: prune never drops row 0.
-                cand = np.concatenate([[i], cand[cand != i]])
-                if len(cand) > 1:
+            if pooled is None:
+                half = criterion.allowed(seeds, eps, abs_tol)
+                starts, stops = index.windows(seeds - half, seeds + half)
+            else:
+                starts, stops = index.windows(*pooled_windows(seeds, pooled[order[positions]], eps, abs_tol, pool))
+            found = np.empty(int((stops - starts).max(initial=0)), np.int64)
+            b = 0
+            while b < len(positions):
+                was_alive = n_alive
+                b, count, next_id, n_alive = _scan(index.ids, starts, stops, order, positions, b, alive, texels,
+                                                   eps, abs_tol, group, next_id, n_alive, index.length, found)
+                if count:   # the seed b - 1 has candidates: its group is pruned to the rule
+                    # The seed first: prune never drops row 0.
+                    cand = np.concatenate([[order[positions[b - 1]]], np.sort(found[:count])])
                     cand = cand[prune(texels[cand].astype(np.float64), eps, abs_tol)]
-                group[cand] = next_id
-                next_id += 1
-                alive[cand] = False
-                n_alive -= len(cand)
-                bar.update(len(cand))
+                    group[cand] = next_id
+                    next_id += 1
+                    alive[cand] = False
+                    n_alive -= len(cand)
+                bar.update(was_alive - n_alive)
                 # Dead entries slow every later scan; drop them once they outnumber the living
                 # (the batch's windows are then stale: the next batch starts after this seed).
-                if n_alive and index.length > 2 * n_alive + 1024:
+                if _compact_due(index.length, n_alive):
                     index.keep(alive)
-                    at = position + 1
+                    at = positions[b - 1] + 1
                     break
     return criterion.repair(texels, group, eps, abs_tol)[0]

@@ -164,3 +164,57 @@ def test_sorted_channels_windows_are_supersets_in_one_channel(seed, n, channels)
                       & (texels[got] <= np.nextafter(hi.astype(np.float32), np.inf)))
         assert in_channel.all(axis=0).any()
         assert np.array_equal(got, again)
+
+
+def blocks_like(seed: int, n: int, positions: int = 16, channels: int = 6) -> np.ndarray:
+    """float32 (n, positions * channels): rows of `positions` texels (position-major) near a few
+    mixed-sign block patterns, some rows flat, some exact copies, zeros: what the blocks layout
+    merges."""
+    rng = np.random.default_rng(seed)
+    patterns = clustered(seed, 5, 5, 0.5, positions * channels)
+    rows = patterns[rng.integers(0, 5, n)] * (1 + 0.01 * rng.uniform(-1, 1, (n, positions * channels)))
+    flat = rng.random(n) < 0.3
+    rows[flat] = np.tile(rows[flat, :channels], positions)
+    rows[rng.random(n) < 0.2] = rows[0]
+    rows[:, rng.random(positions * channels) < 0.1] = 0.0
+    return rows.astype(np.float32)
+
+
+@given(seed=st.integers(0, 2**31 - 1), n=st.integers(1, 300), eps=st.sampled_from([0.002, 0.01, 0.05]),
+       abs_tol=st.sampled_from([0.0, 1e-3]))
+@SETTINGS
+def test_pooled_index_gives_the_same_groups(seed, n, eps, abs_tol):
+    """The exact merge's index of means over 16 positions (pool=16, the blocks layout's) misses
+    no candidate: its groups are those of the per-value index (pool=1), bit for bit."""
+    from jaxlm.merging import exact
+
+    rows = blocks_like(seed, n)
+    plain = exact.exact_merge(rows, eps=eps, abs_tol=abs_tol, seed=seed, progress=False)
+    pooled = exact.exact_merge(rows, eps=eps, abs_tol=abs_tol, seed=seed, progress=False, pool=16)
+    assert np.array_equal(plain, pooled)
+    assert not criterion.validate(rows, pooled, eps, abs_tol)
+
+
+@given(seed=st.integers(0, 2**31 - 1), eps=st.sampled_from([0.0, 0.003, 0.05]),
+       abs_tol=st.sampled_from([0.0, 1e-3]))
+@SETTINGS
+def test_pooled_windows_hold_every_row_within_the_rule(seed, eps, abs_tol):
+    """`pooled_windows` (mean over positions, the reach the mean allowed width): a row within
+    the rule of the seed at every value has its mean inside, also for rows at the rule's edge
+    exactly (the worst case for rounding)."""
+    from jaxlm.merging import exact
+
+    rng = np.random.default_rng(seed)
+    seeds = blocks_like(seed, 8).astype(np.float64)
+    half = criterion.allowed(seeds, eps, abs_tol)
+    at_edge = rng.random(seeds.shape) < 0.7
+    edge = (seeds + rng.choice([-1.0, 1.0], seeds.shape) * half * np.where(at_edge, 1.0, rng.random(seeds.shape)))
+    edge = edge.astype(np.float32)
+    # float32 rounding may step past the edge: one ulp back toward the seed
+    out = np.abs(edge - seeds) > half
+    edge[out] = np.nextafter(edge[out], seeds[out].astype(np.float32))
+    assert criterion.members_ok(edge, seeds, eps, abs_tol).all()
+    centre = seeds.reshape(8, 16, -1).mean(axis=1)
+    low, high = exact.pooled_windows(seeds, centre, eps, abs_tol, 16)
+    means = edge.reshape(8, 16, -1).mean(axis=1, dtype=np.float64)
+    assert ((means >= low) & (means <= high)).all()

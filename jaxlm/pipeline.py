@@ -555,9 +555,9 @@ def choose(baked: Baked, *, eps_grid, budget: int | None, resident: str, max_err
            log, on_stage, **options) -> Optimized:
     """Layout "auto" of `optimize`: identity and CHOICE_LAYOUTS at the eps of eps_grid are
     merged, their bytes with `resident` configs resident known from that (`packed_bytes`) —
-    every eps for max_error, else per layout from the finest eps up to the first that fits (the
-    only one the rule can take) — and the candidates within the byte limit are encoded as the
-    rule needs, from the merge already made:
+    every eps for max_error, else per layout as far as it takes to find its finest eps that
+    fits (`_finest_fitting`: the only one the rule can take) — and the candidates within the
+    byte limit are encoded as the rule needs, from the merge already made:
     - max_error: the fewest bytes whose shaded error is within it, trying the fitting
       candidates in order of bytes (finer eps first on ties) until one does;
     - a budget alone: the least shaded error within it, per layout its finest fitting eps;
@@ -589,16 +589,14 @@ def choose(baked: Baked, *, eps_grid, budget: int | None, resident: str, max_err
     identity = encoded(candidates[0]).report
     default = budget is None and max_error is None
     limit = budget if budget is not None else identity["bytes"][key] if max_error is None else np.inf
-    # The default and a budget take each layout's finest fitting eps (`_least_score`): its
-    # coarser ones need no merge (one merge of 12 M texels takes minutes).
-    finest_fitting = max_error is None
     for layout in CHOICE_LAYOUTS:
         layout_candidates = [Candidate(layout, eps) for eps in sorted(eps_grid)]
         candidates += layout_candidates
-        for c in layout_candidates:
-            measure(c, keep=finest_fitting)
-            if finest_fitting and c.bytes[key] <= limit:
-                break
+        if max_error is None:
+            _finest_fitting(layout_candidates, measure, key, limit)
+        else:
+            for c in layout_candidates:
+                measure(c, keep=False)
     measured = [c for c in candidates if c.bytes is not None]
     fits = [c for c in measured if c.bytes[key] <= limit]
     if not fits:
@@ -629,6 +627,30 @@ def choose(baked: Baked, *, eps_grid, budget: int | None, resident: str, max_err
         stages.say(line)
     chosen.optimized.report["choice"] = record
     return chosen.optimized
+
+
+def _finest_fitting(candidates: list, measure, key: str, limit: float) -> None:
+    """Merge as few of one layout's candidates (finest eps first) as it takes to find the finest
+    that fits within limit, and keep its merge alone: the finest (it fits: done), then the
+    coarsest (it does not: none does), then halving the candidates between the coarsest known
+    to be over and the finest known to fit. A wider rule merges more, so the bytes fall as eps
+    grows. At most 2 + ceil(log2(len - 1)) merges, one or two in the common cases: trying each
+    eps in turn took up to len, and at 12 M texels one merge takes minutes (the optimized
+    layout, with one config resident, fits only where it merges 4 texels in 5)."""
+    def fits(i: int) -> bool:
+        measure(candidates[i], keep=True)
+        return candidates[i].bytes[key] <= limit
+
+    if fits(0) or len(candidates) == 1 or not fits(len(candidates) - 1):
+        return
+    over, fitting = 0, len(candidates) - 1
+    while fitting - over > 1:
+        middle = (over + fitting) // 2
+        if fits(middle):
+            candidates[fitting].merge = None    # a finer eps fits: the coarser one is not encoded
+            fitting = middle
+        else:
+            over = middle
 
 
 def _error(c: Candidate) -> float:
@@ -681,9 +703,15 @@ def _candidate_record(c: Candidate, key: str, limit: float, chosen: Candidate, i
 def _choice_lines(record: dict, key: str) -> list[str]:
     """One line per candidate of a report.json "choice" record, then what was chosen and why."""
     lines = []
+
+    def same_layout(c: dict) -> list:
+        return [o for o in record["candidates"] if o["layout"] == c["layout"]]
+
     for c in record["candidates"]:
         if not c["merged"]:
-            lines.append(f"candidate {c['name']}: not merged (a finer eps of {c['layout']} fits)")
+            finer_fits = any(o["merged"] and o["fits"] and o["eps"] < c["eps"] for o in same_layout(c))
+            why = "fits at a finer eps" if finer_fits else "is over the byte limit at a coarser eps"
+            lines.append(f"candidate {c['name']}: not merged ({c['layout']} {why})")
             continue
         head = f"candidate {c['name']}: {c[key]:,} bytes with {RESIDENT_WORDS[record['resident']]} ({c['vs_identity']:.1%} of identity)"
         if c["encoded"]:

@@ -368,24 +368,47 @@ def test_default_choice_takes_the_least_error_times_bytes(chosen_default):
     assert any(f"chose {choice['chosen']}: least shaded error x bytes" in line for line in lines)
 
 
-def test_default_choice_merges_each_layout_only_up_to_its_finest_fitting_eps(chosen_default):
-    """The rule takes each layout's finest eps within identity's bytes, so the coarser eps are
-    never merged: per layout, merged candidates are a prefix of the eps (finest first) whose
-    last one, and only it, fits and is encoded (or, where none fits, all of them, none encoded).
-    Flat walls have one of each: blocks fits at its finest eps, optimized at none."""
+def test_default_choice_merges_each_layout_only_as_far_as_its_finest_fitting_eps(chosen_default):
+    """The rule takes each layout's finest eps within identity's bytes, found with few merges
+    (pipeline._finest_fitting): the finest eps first, then the coarsest, then halving. Per
+    layout, every merged eps finer than the encoded one is over the limit, every merged coarser
+    one fits, and only the finest fitting is encoded. Flat walls: blocks fits at its finest eps
+    (one merge); optimized at none, which its finest and coarsest eps show (two merges). Every
+    candidate not merged says why."""
     choice = chosen_default[0].report["choice"]
-    fitting = {}
-    for layout in ("blocks", "optimized"):
+    for layout, merged_flags in (("blocks", [True, False, False, False]), ("optimized", [True, False, False, True])):
         row = sorted((c for c in choice["candidates"] if c["layout"] == layout), key=lambda c: c["eps"])
-        merged = [c["merged"] for c in row]
-        assert merged == sorted(merged, reverse=True) and any(merged)
+        assert [c["merged"] for c in row] == merged_flags
         done = [c for c in row if c["merged"]]
-        fitting[layout] = done[-1]["fits"]
-        assert [c["fits"] for c in done] == [False] * (len(done) - 1) + [fitting[layout]]
-        assert fitting[layout] or len(done) == len(row)
-        assert [c["encoded"] for c in row] == [c is done[-1] and fitting[layout] for c in row]
+        fitting = [c for c in done if c["fits"]]
+        if fitting:
+            assert all(not c["fits"] for c in done if c["eps"] < fitting[0]["eps"])
+        assert [c["encoded"] for c in row] == [bool(fitting) and c is fitting[0] for c in row]
         assert all(c["total_one"] is None for c in row if not c["merged"])
-    assert fitting == {"blocks": True, "optimized": False}
+    lines = chosen_default[1]
+    assert sum("not merged (blocks fits at a finer eps)" in line for line in lines) == 3
+    assert sum("not merged (optimized is over the byte limit at a coarser eps)" in line for line in lines) == 2
+
+
+def test_finest_fitting_finds_the_boundary_with_few_merges():
+    """pipeline._finest_fitting on bytes that fall with eps: for every boundary, the finest
+    fitting eps is found and kept alone, in at most 2 + ceil(log2(len - 1)) merges."""
+    from jaxlm.pipeline import Candidate, _finest_fitting
+
+    for n in (1, 2, 3, 4, 7):
+        for boundary in range(n + 1):        # candidates boundary.. fit
+            merged = []
+
+            def measure(c, keep):
+                merged.append(c.eps)
+                c.bytes = {"total_one": 10 if c.eps >= boundary else 20}
+                c.merge = "kept" if keep and c.bytes["total_one"] <= 15 else None
+
+            row = [Candidate("optimized", float(e)) for e in range(n)]
+            _finest_fitting(row, measure, "total_one", 15)
+            assert len(merged) == len(set(merged)) <= min(n, 2 + int(np.ceil(np.log2(max(n - 1, 1)))))
+            assert [c.merge for c in row] == ["kept" if i == boundary else None for i in range(n)]
+            assert (boundary == n) == all(c.bytes is None or c.bytes["total_one"] > 15 for c in row)
 
 
 @pytest.mark.parametrize("layout", ["identity", "blocks", "optimized"])

@@ -92,6 +92,7 @@ RESIDENT_WORDS = {"one": "one config resident", "both": "hq and lq resident"}
 DEFAULT_RESIDENT = "one"
 CHOICE_LAYOUTS = (BLOCKS, "optimized")   # what `choose` tries besides identity
 CHOICE_EPS = (0.005, 0.01, 0.02, 0.04)   # the eps `choose` tries (the rate-distortion benchmark's)
+SAMPLE_BLOCKS = 1 << 16   # more identity blocks (with texels) than this: `choose` estimates its errors
 # With neither budget nor max error: the worst lighting map's RMSLE may be at most BALANCE x
 # the mean (or identity's own ratio, if larger).
 BALANCE = 1.5
@@ -197,13 +198,16 @@ def basis_luminance(values: np.ndarray) -> np.ndarray:
     return stored_values(values, False) @ LUMINANCE / 3
 
 
-def shaded_errors(baked: Baked, decoded_luminance: dict, chunk: int = 1 << 20) -> dict:
+def shaded_errors(baked: Baked, decoded_luminance: dict, chunk: int = 1 << 20,
+                  rows: np.ndarray | None = None) -> dict:
     """Texel-space proxy of the render error (report.json "shaded_dlog2"), per config: the mean
     over the N texels of |Δ log2 luminance| between the RNM lighting the runtime shades from
     the decoded maps and from the baked texels; luminance floors at 1e-3 of the baked mean as
     jaxlm.studies.view_error.render_error does. decoded_luminance: config -> float64 (N,), the
     sum of `basis_luminance` of its decoded basis maps at each texel's remap_xy (the encode
-    loop adds them up, so no map is decoded twice). Returns {config: float, "max": the larger}."""
+    loop adds them up, so no map is decoded twice). rows: int (n,), the texels decoded_luminance
+    holds (n,) and the mean is over (None: all N; the floor is the mean over all N either way).
+    Returns {config: float, "max": the larger}."""
     texels, out = baked.texels, {}
     for config in CONFIGS:
         columns = [texture_columns(f"{config}_{m}") for m in BASIS_MAPS]
@@ -211,7 +215,7 @@ def shaded_errors(baked: Baked, decoded_luminance: dict, chunk: int = 1 << 20) -
         for s in range(0, len(texels), chunk):
             lum_x[s:s + chunk] = sum(basis_luminance(texels[s:s + chunk, c]) for c in columns)
         floor = 1e-3 * max(float(lum_x.mean()), 1e-12)
-        lum_d = decoded_luminance[config]
+        lum_d, lum_x = decoded_luminance[config], lum_x if rows is None else lum_x[rows]
         out[config] = float(np.abs(np.log2(lum_d + floor) - np.log2(lum_x + floor)).mean())
     out["max"] = max(out[c] for c in CONFIGS)
     return out
@@ -519,13 +523,20 @@ def _loses(report: dict, identity: dict) -> bool:
 class Candidate:
     """One layout at one eps for `choose`: the bytes it will take (`packed_bytes`; None where
     it was not merged), its merge while it waits to be encoded ((Merged, BlockSharing or None,
-    seconds), `_optimize`'s `merge`) and, once encoded, its Optimized."""
+    seconds), `_optimize`'s `merge`) and, once encoded, its Optimized; identity's estimate
+    (`identity_estimate`) where its atlas has more than SAMPLE_BLOCKS blocks."""
 
     layout: str
     eps: float
     bytes: dict | None = None
     merge: tuple | None = None
     optimized: Optimized | None = None
+    estimate: dict | None = None
+
+    @property
+    def report(self) -> dict | None:
+        """What the rule reads of it: its Optimized's report, else its estimate, else None."""
+        return self.estimate if self.optimized is None else self.optimized.report
 
     @property
     def name(self) -> str:
@@ -564,8 +575,9 @@ def choose(baked: Baked, *, eps_grid, budget: int | None, resident: str, max_err
     - neither (the default): the least shaded error x bytes within identity's bytes, per
       layout its finest fitting eps, the worst map within BALANCE x the mean (or identity's).
     The byte limit is the budget, else identity's bytes (by default: never more than identity)
-    or none (max_error alone). One line per candidate; report.json "choice". JaxlmError where
-    nothing fits or meets the bound."""
+    or none (max_error alone). Identity's errors are estimated on SAMPLE_BLOCKS of its blocks
+    where it has more (`identity_estimate`): it is encoded in full only if chosen. One line per
+    candidate; report.json "choice". JaxlmError where nothing fits or meets the bound."""
     key = f"total_{resident}"
 
     def measure(c: Candidate, keep: bool) -> Candidate:
@@ -584,9 +596,18 @@ def choose(baked: Baked, *, eps_grid, budget: int | None, resident: str, max_err
             c.merge = None
         return c.optimized
 
+    def assessed(c: Candidate) -> dict:
+        return c.report if c.report is not None else encoded(c).report
+
     limit = np.inf
     candidates = [measure(Candidate(IDENTITY, eps_grid[0]), keep=True)]
-    identity = encoded(candidates[0]).report
+    if len(np.unique(shared.texel_blocks(baked.texel_xy, round_up4(baked.atlas_size)[0] // 4)[0])) > SAMPLE_BLOCKS:
+        # Encoding a 12 M-texel identity atlas takes minutes, and the rule needs its errors alone
+        # unless it is chosen: estimated from a sample of its blocks (encoded in full if chosen).
+        stages = Stages("jaxlm optimize (identity, estimated)", log=log, on_stage=on_stage)
+        candidates[0].estimate = stages.run("estimate", identity_estimate, baked, stages, SAMPLE_BLOCKS,
+                                            options["seed"])
+    identity = assessed(candidates[0])
     default = budget is None and max_error is None
     limit = budget if budget is not None else identity["bytes"][key] if max_error is None else np.inf
     for layout in CHOICE_LAYOUTS:
@@ -605,7 +626,7 @@ def choose(baked: Baked, *, eps_grid, budget: int | None, resident: str, max_err
                          f"the smallest is {smallest.name} at {smallest.bytes[key]:,} bytes")
     if max_error is not None:
         bound, rule = {"shaded_dlog2": max_error}, "fewest bytes within the bound"
-        chosen = _fewest_bytes_within(fits, bound, key, encoded)
+        chosen = _fewest_bytes_within(fits, bound, key, assessed)
     else:
         # The default weighs a relative change in bytes as much as one in error: least
         # error x bytes, among candidates whose worst map is no further from the mean than
@@ -614,19 +635,20 @@ def choose(baked: Baked, *, eps_grid, budget: int | None, resident: str, max_err
         rule = ("least shaded error x bytes within identity's bytes" if default
                 else "least shaded error within the budget")
         score = (lambda c: _error(c) * c.bytes[key]) if default else _error
-        chosen = _least_score(fits, key, encoded, score, bound)
+        chosen = _least_score(fits, key, assessed, score, bound)
     if chosen is None:
-        best = min((c for c in fits if c.optimized is not None), key=_error)
+        best = min((c for c in fits if c.report is not None), key=_error)
         raise JaxlmError(f"no layout within {'the budget' if budget is not None else 'any size'} reaches a "
                          f"shaded error of {max_error:g}: the least is {_error(best):.5f} ({best.name})")
+    shipped = encoded(chosen)   # identity, if chosen on its estimate, is encoded here
     record = {"resident": resident, "budget": budget, "max_error": max_error, "limit_bytes": None if
               np.isinf(limit) else int(limit), "bound": bound, "eps_tried": list(eps_grid), "rule": rule,
               "chosen": chosen.name, "candidates": [_candidate_record(c, key, limit, chosen, identity) for c in candidates]}
     stages = Stages("jaxlm optimize (choice)", log=log, on_stage=on_stage)
     for line in _choice_lines(record, key):
         stages.say(line)
-    chosen.optimized.report["choice"] = record
-    return chosen.optimized
+    shipped.report["choice"] = record
+    return shipped
 
 
 def _finest_fitting(candidates: list, measure, key: str, limit: float) -> None:
@@ -655,7 +677,7 @@ def _finest_fitting(candidates: list, measure, key: str, limit: float) -> None:
 
 def _error(c: Candidate) -> float:
     """A candidate's shaded error (the render-error proxy, worse config)."""
-    return c.optimized.report["shaded_dlog2"]["max"]
+    return c.report["shaded_dlog2"]["max"]
 
 
 def _meets(report: dict, bound: dict) -> bool:
@@ -664,16 +686,16 @@ def _meets(report: dict, bound: dict) -> bool:
     return all(values[k] <= v for k, v in bound.items())
 
 
-def _fewest_bytes_within(fits: list, bound: dict, key: str, encoded) -> Candidate | None:
-    """The first of the fitting candidates, in order of bytes (finer eps first), whose encoded
-    report meets the bound; None if none does."""
+def _fewest_bytes_within(fits: list, bound: dict, key: str, assessed) -> Candidate | None:
+    """The first of the fitting candidates, in order of bytes (finer eps first), whose report
+    (assessed(candidate): encoded, or estimated) meets the bound; None if none does."""
     for c in sorted(fits, key=lambda c: (c.bytes[key], c.eps)):
-        if _meets(encoded(c).report, bound):
+        if _meets(assessed(c), bound):
             return c
     return None
 
 
-def _least_score(fits: list, key: str, encoded, score, bound: dict | None) -> Candidate:
+def _least_score(fits: list, key: str, assessed, score, bound: dict | None) -> Candidate:
     """Of each layout's finest fitting eps (a coarser eps of a layout merges more: not more
     accurate), the candidate of least score(candidate) (fewer bytes on a tie) among those
     meeting the bound (identity, at the finest eps, always does)."""
@@ -681,7 +703,7 @@ def _least_score(fits: list, key: str, encoded, score, bound: dict | None) -> Ca
     for c in fits:
         if c.layout not in finest or c.eps < finest[c.layout].eps:
             finest[c.layout] = c
-    ok = [c for c in finest.values() if _meets(encoded(c).report, bound or {})]
+    ok = [c for c in finest.values() if _meets(assessed(c), bound or {})]
     return min(ok, key=lambda c: (score(c), c.bytes[key]))
 
 
@@ -689,12 +711,13 @@ def _candidate_record(c: Candidate, key: str, limit: float, chosen: Candidate, i
     """What report.json "choice" keeps of a candidate: bytes where it was merged, and errors
     where it was encoded."""
     record = {"name": c.name, "layout": c.layout, "eps": c.eps, "merged": c.bytes is not None, key: None,
-              "vs_identity": None, "fits": None, "encoded": c.optimized is not None, "chosen": c is chosen}
+              "vs_identity": None, "fits": None, "encoded": c.optimized is not None, "chosen": c is chosen,
+              "estimated": None if c.estimate is None else c.estimate["estimated"]}
     if c.bytes is not None:
         record.update({key: c.bytes[key], "vs_identity": c.bytes[key] / identity["bytes"][key.replace("total", "identity")],
                        "fits": bool(c.bytes[key] <= limit)})
-    if c.optimized is not None:
-        r = c.optimized.report
+    if c.report is not None:
+        r = c.report if c.estimate is None else c.estimate   # the rule read the estimate
         record.update(shaded_dlog2=r["shaded_dlog2"]["max"], mean_rmsle_lighting=r["mean_rmsle_lighting"],
                       worst_rmsle_lighting=r["worst_rmsle_lighting"], worst_map_lighting=r["worst_map_lighting"])
     return record
@@ -714,9 +737,12 @@ def _choice_lines(record: dict, key: str) -> list[str]:
             lines.append(f"candidate {c['name']}: not merged ({c['layout']} {why})")
             continue
         head = f"candidate {c['name']}: {c[key]:,} bytes with {RESIDENT_WORDS[record['resident']]} ({c['vs_identity']:.1%} of identity)"
-        if c["encoded"]:
+        if "shaded_dlog2" in c:
             tail = (f"shaded error {c['shaded_dlog2']:.5f}, lighting RMSLE mean {c['mean_rmsle_lighting']:.5f}, "
                     f"worst {c['worst_map_lighting']} {c['worst_rmsle_lighting']:.5f}")
+            if c["estimated"]:
+                e = c["estimated"]
+                tail += f" (estimated on {e['blocks']:,} of its {e['of_blocks']:,} blocks, {e['texels']:,} texels)"
         else:
             tail = "over the byte limit, not encoded" if not c["fits"] else "not encoded (not needed by the rule)"
         lines.append(f"{head}: {tail}{' <- chosen' if c['chosen'] else ''}")
@@ -768,31 +794,11 @@ def _optimize(baked: Baked, stages: Stages, *, layout: str, eps: float, abs_tol:
     remap_xy, (w, h), indirection = packing.remap_xy, packing.size, packing.indirection
     stages.say(f"blocks: atlas {w}x{h} ({stages.seconds['blocks']:.1f} s)")
 
-    encoded, textures = {}, {}
-    decoded_luminance = {config: np.zeros(n) for config in CONFIGS}   # for shaded_errors
-    stages.seconds["encode"] = stages.seconds["decode_errors"] = 0.0
+    stages.seconds["encode"] = 0.0
     with stages.stage("encode"):
         reads = encoder_reads(baked, packing, layout)
-        weights = texel_refine.read_weights(reads)
-    for name in tqdm(TEXTURES, desc="encode", unit="texture", disable=None if progress else True):
-        direction, columns = is_direction(name), texture_columns(name)
-        with stages.stage("encode"):
-            image = packing.values[:, columns][packing.source]                  # (H', W', 3)
-            if direction:
-                enc = bc.encode_texture(image, kind="direction")
-            else:   # fitted to every texel (and padding tap) that reads it (jaxlm.bc.texel_refine)
-                enc = texel_refine.encode_read(image, texels[:, columns][reads.rows], reads, weights)
-        with stages.stage("decode_errors"):
-            decoded = bc.decode_texture(enc)[remap_xy[:, 1], remap_xy[:, 0]]
-            textures[name] = {"format": int(enc.dxgi_format), "bytes": int(enc.data.size),
-                              **texture_errors(decoded, texels[:, columns], direction),
-                              "replaced": dict(enc.stats)}  # values BC could not hold (see jaxlm.bc)
-            config, kind = name.split("_")
-            if kind in BASIS_MAPS:
-                decoded_luminance[config] += basis_luminance(decoded)
-        encoded[name] = enc
-        stages.say(f"encode {name}: format {enc.dxgi_format}, rmsle={textures[name]['rmsle']:.5f}")
-
+    encoded, textures, decoded_luminance = _encode_maps(baked, packing.values, packing.source, reads, remap_xy,
+                                                        None, stages, progress)
     shaded = stages.run("shaded_errors", shaded_errors, baked, decoded_luminance)
     id_w, id_h = round_up4(baked.atlas_size)
     ind_bytes = 0 if indirection is None else indirection[..., 0].size * INDIRECTION_TEXEL_BYTES
@@ -812,6 +818,90 @@ def _optimize(baked: Baked, stages: Stages, *, layout: str, eps: float, abs_tol:
                f"total {stages.seconds['total']:.1f} s")
     return Optimized(merged, remap_xy, np.array([w, h], np.int32), encoded, report, source="jaxlm optimize",
                      indirection=indirection)
+
+
+def _encode_maps(baked: Baked, values: np.ndarray, source: np.ndarray, reads: texel_refine.Reads,
+                 remap_xy: np.ndarray, rows: np.ndarray | None, stages: Stages, progress: bool):
+    """Encode the ten maps of a packed atlas, each pixel p holding values[source[p]] (values
+    float32 (R, 30), source int64 (H', W')), the lighting maps fitted to `reads` (every texel
+    and padding tap that reads them, jaxlm.bc.texel_refine), and measure them at the baked
+    texels `rows` (int (n,), None: all N), each decoded at its remap_xy int32 (n, 2). Returns
+    (encoded: name -> EncodedTexture, textures: name -> report.json "textures" entry,
+    decoded_luminance: config -> float64 (n,), for `shaded_errors`), timing "encode" and
+    "decode_errors" in stages."""
+    texels = baked.texels
+    measured = texels if rows is None else texels[rows]
+    encoded, textures = {}, {}
+    decoded_luminance = {config: np.zeros(len(measured)) for config in CONFIGS}
+    stages.seconds.setdefault("encode", 0.0)
+    stages.seconds["decode_errors"] = 0.0
+    with stages.stage("encode"):
+        weights = texel_refine.read_weights(reads)
+    for name in tqdm(TEXTURES, desc="encode", unit="texture", disable=None if progress else True):
+        direction, columns = is_direction(name), texture_columns(name)
+        with stages.stage("encode"):
+            image = values[:, columns][source]                                   # (H', W', 3)
+            if direction:
+                enc = bc.encode_texture(image, kind="direction")
+            else:
+                enc = texel_refine.encode_read(image, texels[:, columns][reads.rows], reads, weights)
+        with stages.stage("decode_errors"):
+            decoded = bc.decode_texture(enc)[remap_xy[:, 1], remap_xy[:, 0]]
+            textures[name] = {"format": int(enc.dxgi_format), "bytes": int(enc.data.size),
+                              **texture_errors(decoded, measured[:, columns], direction),
+                              "replaced": dict(enc.stats)}  # values BC could not hold (see jaxlm.bc)
+            config, kind = name.split("_")
+            if kind in BASIS_MAPS:
+                decoded_luminance[config] += basis_luminance(decoded)
+        encoded[name] = enc
+        stages.say(f"encode {name}: format {enc.dxgi_format}, rmsle={textures[name]['rmsle']:.5f}")
+    return encoded, textures, decoded_luminance
+
+
+def identity_estimate(baked: Baked, stages: Stages, n_blocks: int, seed: int) -> dict:
+    """The identity layout's report entries that `choose` reads (exact bytes; textures, their
+    summary and shaded_dlog2 estimated), from a seeded sample of n_blocks of its 4x4 blocks
+    that hold texels. The sampled blocks are laid side by side in a smaller atlas and encoded
+    there as `_optimize` encodes them: the same pixels, reads and encoder, and a BC block
+    depends on its own 16 pixels alone (the lighting encoder's weight scale, the mean over
+    the pixels read, is the sample's). The errors are those of the texels in the sampled
+    blocks; report["estimated"] says how many."""
+    full_source, (w, h) = identity_layout(baked.texel_xy, baked.atlas_size)
+    texel_xy = np.asarray(baked.texel_xy, np.int64)
+    packing = Packing(full_source, baked.texels, texel_xy.astype(np.int32), (w, h), None, {})
+    bw = w // 4
+    block, _ = shared.texel_blocks(texel_xy, bw)
+    live = np.unique(block)
+    picked = np.sort(np.random.default_rng(seed).choice(live, size=min(n_blocks, len(live)), replace=False))
+    gw = int(np.ceil(np.sqrt(len(picked))))
+    gh = -(-len(picked) // gw)
+    slot = np.full(bw * (h // 4), -1, np.int64)
+    slot[picked] = np.arange(len(picked))
+
+    def sampled(x, y):   # atlas pixels of picked blocks -> pixels of the sample atlas
+        j = slot[(y // 4) * bw + x // 4]
+        return 4 * (j % gw) + x % 4, 4 * (j // gw) + y % 4
+
+    in_sample = np.concatenate([picked, np.full(gw * gh - len(picked), picked[0])])   # the last row's gaps
+    source = bc.blocks_to_image(bc.image_to_blocks(full_source[..., None])[in_sample], 4 * gh, 4 * gw)[..., 0]
+    with stages.stage("encode"):
+        reads = encoder_reads(baked, packing, IDENTITY)
+        x, y = reads.pixel % w, reads.pixel // w
+        keep = slot[(y // 4) * bw + x // 4] >= 0
+        sx, sy = sampled(x[keep], y[keep])
+        reads = texel_refine.Reads(reads.rows[keep], sy * 4 * gw + sx, (4 * gw, 4 * gh),
+                                   None if reads.weight is None else reads.weight[keep])
+    rows = np.flatnonzero(slot[block] >= 0)
+    remap_xy = np.stack(sampled(texel_xy[rows, 0], texel_xy[rows, 1]), axis=1)
+    _, textures, decoded_luminance = _encode_maps(baked, packing.values, source, reads, remap_xy, rows, stages,
+                                                  progress=False)
+    sizes = packed_bytes(baked, IDENTITY, None, None)
+    for t in textures.values():
+        t["bytes"] = sizes["bc"] // len(TEXTURES)
+    shaded = stages.run("shaded_errors", shaded_errors, baked, decoded_luminance, rows=rows)
+    return {"layout": IDENTITY, "bytes": sizes, **summarize(textures), "worst_map_lighting": worst_map(textures),
+            "shaded_dlog2": shaded, "textures": textures,
+            "estimated": {"blocks": len(picked), "of_blocks": len(live), "texels": len(rows)}}
 
 
 def optimize_file(baked_path: str | os.PathLike, out_dir: str | os.PathLike, *, force: bool = False,

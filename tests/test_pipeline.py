@@ -458,6 +458,50 @@ def test_max_error_gets_the_fewest_bytes_that_reach_it(chosen_default):
         optimize(baked, progress=False, max_error=1e-9, eps=0.04)
 
 
+def test_identity_estimate_on_every_block_is_the_encoded_report():
+    """identity_estimate samples blocks into a smaller atlas and encodes them as _optimize
+    does: on all of them it gives the encoded identity's errors (up to the lighting encoder's
+    weight scale, the sample's mean); on a quarter of them, errors near those."""
+    from jaxlm.contracts.stages import Stages
+    from jaxlm.pipeline import identity_estimate
+
+    baked = flat_walls_baked()
+    full = optimize(baked, layout="identity", progress=False).report
+    every = identity_estimate(baked, Stages("t"), 10 ** 9, seed=0)
+    assert every["estimated"]["texels"] == full["N"]
+    assert every["bytes"] == {k: v for k, v in full["bytes"].items() if k in every["bytes"]}
+    for key in ("mean_rmsle_lighting", "worst_rmsle_lighting"):
+        assert every[key] == pytest.approx(full[key], rel=1e-3)
+    assert every["shaded_dlog2"]["max"] == pytest.approx(full["shaded_dlog2"]["max"], rel=1e-3)
+    quarter = identity_estimate(baked, Stages("t"), every["estimated"]["blocks"] // 4, seed=1)
+    assert quarter["estimated"]["blocks"] == every["estimated"]["blocks"] // 4
+    assert 0 < quarter["estimated"]["texels"] < full["N"]
+    assert quarter["mean_rmsle_lighting"] == pytest.approx(full["mean_rmsle_lighting"], rel=0.5)
+
+
+def test_the_choice_reads_identitys_estimate_and_encodes_it_only_when_chosen(monkeypatch, chosen_default):
+    """Above SAMPLE_BLOCKS identity blocks, the default reads identity's estimate (the record
+    and its line say so) and does not encode it when another layout wins; chosen (here: the
+    only candidate), it ships encoded in full."""
+    import jaxlm.pipeline as pipeline
+
+    baked = flat_walls_baked()
+    monkeypatch.setattr(pipeline, "SAMPLE_BLOCKS", 8)
+    lines = []
+    shipped = optimize(baked, progress=False, log=lines.append)
+    cands = {c["name"]: c for c in shipped.report["choice"]["candidates"]}
+    identity = next(c for c in cands.values() if c["layout"] == "identity")
+    assert identity["estimated"]["blocks"] == 8 and not identity["encoded"] and "shaded_dlog2" in identity
+    assert shipped.report["layout"] == chosen_default[0].report["layout"] == "blocks"
+    assert any("estimated on 8 of its" in line for line in lines)
+    monkeypatch.setattr(pipeline, "CHOICE_LAYOUTS", ())
+    alone = optimize(baked, progress=False)
+    (record,) = alone.report["choice"]["candidates"]
+    assert alone.report["layout"] == "identity" and record["encoded"] and record["estimated"]["blocks"] == 8
+    assert "estimated" not in alone.report and alone.report["N"] == len(baked.texels)
+    assert alone.report["shaded_dlog2"] == optimize(baked, layout="identity", progress=False).report["shaded_dlog2"]
+
+
 def test_summary_names_the_worst_map():
     from jaxlm.contracts.channels import LIGHTING
     from jaxlm.pipeline import summarize, worst_map

@@ -658,7 +658,8 @@ def _finest_fitting(candidates: list, measure, key: str, limit: float) -> None:
     to be over and the finest known to fit. A wider rule merges more, so the bytes fall as eps
     grows. At most 2 + ceil(log2(len - 1)) merges, one or two in the common cases: trying each
     eps in turn took up to len, and at 12 M texels one merge takes minutes (the optimized
-    layout, with one config resident, fits only where it merges 4 texels in 5)."""
+    layout's indirection alone is 4/5 of identity's bytes with one config resident: it fits
+    only where its merged texels are at most a fifth of the atlas's pixels)."""
     def fits(i: int) -> bool:
         measure(candidates[i], keep=True)
         return candidates[i].bytes[key] <= limit

@@ -207,23 +207,56 @@ def compact(group: np.ndarray) -> np.ndarray:
     return new_id[group].astype(np.int32)
 
 
-def repair(texels: np.ndarray, group: np.ndarray, eps: float, abs_tol: float) -> tuple[np.ndarray, int, np.ndarray]:
-    """(group int32 (N,), how many texels moved, means float64 (M, C)) with every violating
-    member of `group` moved to a group of its own, and the float64 means of the result.
+def repair(texels: np.ndarray, group: np.ndarray, eps: float, abs_tol: float,
+           means: bool = True) -> tuple[np.ndarray, int, np.ndarray | None]:
+    """(group int32 (N,), how many texels moved, means float64 (M, C), or None when not
+    asked for) with every violating member of `group` moved to a group of its own, and the
+    float64 means of the result.
 
     Repeats until valid (a singleton is always valid: its float64 mean is itself). It is the
-    last safety net after constructions that are valid up to float rounding.
+    last safety net after constructions that are valid up to float rounding. It checks one
+    group at a time (`group_violations`): (M, C) float64 means are made only if asked for.
     """
     group = compact(group)
     moved = 0
-    means = np.zeros((0, texels.shape[1]))
     while len(group):
-        means = group_means(texels, group)
-        bad = np.flatnonzero(member_violations(texels, group, means, eps, abs_tol))
+        bad = np.flatnonzero(group_violations(texels, group, eps, abs_tol))
         if not len(bad):
             break
         moved += len(bad)
         group = group.copy()
         group[bad] = group.max() + 1 + np.arange(len(bad))
         group = compact(group)
-    return group, moved, means
+    return group, moved, group_means(texels, group, int(group.max(initial=-1)) + 1) if means else None
+
+
+def group_violations(texels: np.ndarray, group: np.ndarray, eps: float, abs_tol: float) -> np.ndarray:
+    """bool (N,): `member_violations` against `group_means`, the same float64 sums (each
+    group's members in input order), one group at a time: no (M, C) array of means, which for
+    the blocks layout's rows of 480 values at 12 M texels would be ~4 GB."""
+    group = np.asarray(group)
+    order = np.argsort(group, kind="stable")
+    ordered = group[order]
+    starts = np.flatnonzero(np.r_[True, ordered[1:] != ordered[:-1]]) if len(group) else np.zeros(0, np.int64)
+    return _group_violations(texels, order, np.r_[starts, len(group)], float(eps), float(abs_tol))
+
+
+@numba.njit(parallel=True, cache=True)
+def _group_violations(texels, order, bounds, eps, abs_tol):
+    bad = np.zeros(texels.shape[0], np.bool_)
+    n_channels = texels.shape[1]
+    for g in numba.prange(len(bounds) - 1):
+        a, b = bounds[g], bounds[g + 1]
+        mean = np.zeros(n_channels)
+        for j in range(a, b):
+            for k in range(n_channels):
+                mean[k] += np.float64(texels[order[j], k])
+        mean /= np.float64(b - a)
+        for j in range(a, b):
+            i = order[j]
+            for k in range(n_channels):
+                m = mean[k]
+                if not abs(np.float64(texels[i, k]) - m) <= eps * abs(m) + abs_tol:  # NaN is a violation
+                    bad[i] = True
+                    break
+    return bad

@@ -109,15 +109,13 @@ class SortedChannels:
 def prune(x: np.ndarray, eps: float, abs_tol: float) -> np.ndarray:
     """bool (n,): members kept so that the kept rows satisfy the rule against their own mean.
 
-    x: float64 (n, C) with the seed in row 0, which is never dropped. Drops the worst member
+    x: float32 (n, C) with the seed in row 0, which is never dropped. Drops the worst member
     (largest excess ratio) one at a time, a quarter of the violators at once when many.
     """
     keep = np.ones(len(x), bool)
     while True:
         rows = np.flatnonzero(keep)
-        mean = x[rows].mean(axis=0)
-        ratio = criterion.excess_ratio(x[rows], mean, eps, abs_tol)
-        ok = criterion.members_ok(x[rows], mean, eps, abs_tol)
+        ok, ratio = _rule_pass(x, rows, eps, abs_tol)
         if ok.all():
             return keep
         ratio[0] = -1.0  # the seed stays
@@ -126,21 +124,31 @@ def prune(x: np.ndarray, eps: float, abs_tol: float) -> np.ndarray:
         keep[rows[np.argsort(-ratio, kind="stable")[:n_drop]]] = False
 
 
-def pooled_windows(seeds: np.ndarray, centre: np.ndarray, eps: float, abs_tol: float,
-                   pool: int) -> tuple[np.ndarray, np.ndarray]:
-    """(low, high) float64 (S, C / pool): the windows, in the index of means over `pool`
-    positions (module doc), that hold every row within the rule of each seed.
-
-    seeds: float64 (S, C) rows of pool positions x C / pool channels (position-major);
-    centre: float64 (S, C / pool) their means over the positions. The reach, the mean of the
-    allowed widths, is widened by 1e-9 of the values' scale: float64 rounding of the means and
-    sums is ~1e-15 of it, and a superset only costs a few more rows to check.
-    """
-    half = criterion.allowed(seeds, eps, abs_tol).reshape(len(seeds), pool, -1)
-    scale = np.abs(seeds).reshape(half.shape).mean(axis=1)
-    reach = half.mean(axis=1)
-    reach += 1e-9 * (scale + reach)
-    return centre - reach, centre + reach
+@numba.njit(cache=True)
+def _rule_pass(x, rows, eps, abs_tol):
+    """(ok bool (k,), ratio float64 (k,)) of the rows x[rows] against their float64 mean:
+    criterion.members_ok and criterion.excess_ratio, the same arithmetic (the mean summed row
+    after row, as numpy sums axis 0), without (k, C) temporaries: a group of a level's black
+    blocks holds 10^5 rows of 480 values."""
+    n_channels = x.shape[1]
+    mean = np.zeros(n_channels)
+    for r in rows:
+        for k in range(n_channels):
+            mean[k] += np.float64(x[r, k])
+    mean /= len(rows)
+    bound = eps * np.abs(mean) + abs_tol
+    ok = np.empty(len(rows), np.bool_)
+    ratio = np.empty(len(rows))
+    for i in range(len(rows)):
+        good, worst = True, 0.0
+        for k in range(n_channels):
+            dev = abs(np.float64(x[rows[i], k]) - mean[k])
+            if not dev <= bound[k]:
+                good = False
+            q = dev / bound[k] if bound[k] > 0 else (np.inf if dev > 0 else 0.0)
+            worst = max(worst, q)
+        ok[i], ratio[i] = good, worst
+    return ok, ratio
 
 
 @numba.njit(cache=True, inline="always")
@@ -189,6 +197,23 @@ def _scan(ids, starts, stops, order, positions, b, alive, texels, eps, abs_tol, 
     return b, 0, next_id, n_alive
 
 
+def pooled_windows(seeds: np.ndarray, centre: np.ndarray, eps: float, abs_tol: float,
+                   pool: int) -> tuple[np.ndarray, np.ndarray]:
+    """(low, high) float64 (S, C / pool): the windows, in the index of means over `pool`
+    positions (module doc), that hold every row within the rule of each seed.
+
+    seeds: float64 (S, C) rows of pool positions x C / pool channels (position-major);
+    centre: float64 (S, C / pool) their means over the positions. The reach, the mean of the
+    allowed widths, is widened by 1e-9 of the values' scale: float64 rounding of the means and
+    sums is ~1e-15 of it, and a superset only costs a few more rows to check.
+    """
+    half = criterion.allowed(seeds, eps, abs_tol).reshape(len(seeds), pool, -1)
+    scale = np.abs(seeds).reshape(half.shape).mean(axis=1)
+    reach = half.mean(axis=1)
+    reach += 1e-9 * (scale + reach)
+    return centre - reach, centre + reach
+
+
 def exact_merge(texels: np.ndarray, *, eps: float, abs_tol: float, seed: int,
                 progress: bool = True, pool: int = 1) -> np.ndarray:
     """int32 (N,) group id per texel (0..M-1 in the order the seeds were taken).
@@ -234,7 +259,7 @@ def exact_merge(texels: np.ndarray, *, eps: float, abs_tol: float, seed: int,
                 if count:   # the seed b - 1 has candidates: its group is pruned to the rule
                     # The seed first: prune never drops row 0.
                     cand = np.concatenate([[order[positions[b - 1]]], np.sort(found[:count])])
-                    cand = cand[prune(texels[cand].astype(np.float64), eps, abs_tol)]
+                    cand = cand[prune(texels[cand], eps, abs_tol)]
                     group[cand] = next_id
                     next_id += 1
                     alive[cand] = False
@@ -246,4 +271,4 @@ def exact_merge(texels: np.ndarray, *, eps: float, abs_tol: float, seed: int,
                     index.keep(alive)
                     at = positions[b - 1] + 1
                     break
-    return criterion.repair(texels, group, eps, abs_tol)[0]
+    return criterion.repair(texels, group, eps, abs_tol, means=False)[0]

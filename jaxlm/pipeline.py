@@ -396,8 +396,7 @@ def _split_violating(texels: np.ndarray, unique: np.ndarray, block: np.ndarray, 
     split = 0
     while True:
         group = criterion.compact(shared.slot_ids(unique, block, position))
-        means = criterion.group_means(texels, group)
-        bad = np.unique(block[criterion.member_violations(texels, group, means, eps, abs_tol)])
+        bad = np.unique(block[criterion.group_violations(texels, group, eps, abs_tol)])
         if not len(bad):
             return unique, split
         split += len(bad)
@@ -581,12 +580,16 @@ def choose(baked: Baked, *, eps_grid, budget: int | None, resident: str, max_err
     key = f"total_{resident}"
 
     def measure(c: Candidate, keep: bool) -> Candidate:
-        stages = Stages(on_stage=on_stage)
+        stages = Stages(f"jaxlm optimize ({c.name})", log=log, on_stage=on_stage)
         merge = _merge_stage(baked, stages, layout=c.layout, eps=c.eps, **options)
         c.bytes = packed_bytes(baked, c.layout, *merge)
         # Only a merge that will be encoded is kept: nine merges of 12 M texels would not fit in
         # memory together; max_error's candidates merge again (the same seed gives the same merge).
         c.merge = (*merge, stages.seconds["merge"]) if keep and c.bytes[key] <= limit else None
+        if c.layout != IDENTITY:   # a merge of 12 M texels takes minutes: say each as it ends
+            fit = "" if np.isinf(limit) else ", within the byte limit" if c.bytes[key] <= limit else ", over the byte limit"
+            stages.say(f"merged in {stages.seconds['merge']:.1f} s: {c.bytes[key]:,} bytes with "
+                       f"{RESIDENT_WORDS[resident]}{fit}")
         return c
 
     def encoded(c: Candidate) -> Optimized:
@@ -605,8 +608,11 @@ def choose(baked: Baked, *, eps_grid, budget: int | None, resident: str, max_err
         # Encoding a 12 M-texel identity atlas takes minutes, and the rule needs its errors alone
         # unless it is chosen: estimated from a sample of its blocks (encoded in full if chosen).
         stages = Stages("jaxlm optimize (identity, estimated)", log=log, on_stage=on_stage)
-        candidates[0].estimate = stages.run("estimate", identity_estimate, baked, stages, SAMPLE_BLOCKS,
-                                            options["seed"])
+        estimate = candidates[0].estimate = stages.run("estimate", identity_estimate, baked, stages, SAMPLE_BLOCKS,
+                                                       options["seed"])
+        stages.say(f"estimated on {estimate['estimated']['blocks']:,} of {estimate['estimated']['of_blocks']:,} "
+                   f"blocks in {stages.seconds['estimate']:.1f} s: {balance_summary(estimate)}; "
+                   f"shaded error {estimate['shaded_dlog2']['max']:.5f}")
     identity = assessed(candidates[0])
     default = budget is None and max_error is None
     limit = budget if budget is not None else identity["bytes"][key] if max_error is None else np.inf

@@ -68,3 +68,20 @@ def test_group_means_are_float64_and_deterministic():
     m = criterion.group_means(x, g, 10)
     assert m.dtype == np.float64
     np.testing.assert_allclose(m[3], x[g == 3].astype(np.float64).mean(axis=0), rtol=1e-14)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_group_violations_are_member_violations_of_the_group_means(seed):
+    """The one-group-at-a-time check gives member_violations(group_means) bit for bit, on
+    groups whose members straddle the rule's edge (where a last-bit difference would show)."""
+    rng = np.random.default_rng(seed)
+    n, channels = 3000, 7
+    centres = rng.normal(size=(40, channels)) * 10.0 ** rng.uniform(-3, 2, (40, 1))
+    group = rng.integers(0, 40, n)
+    x = (centres[group] * (1 + 0.0101 * rng.uniform(-1, 1, (n, channels)))).astype(np.float32)
+    means = criterion.group_means(x, group, 40)
+    expected = criterion.member_violations(x, group, means, 0.01, 1e-3)
+    assert 0 < expected.sum() < n
+    assert np.array_equal(criterion.group_violations(x, group, 0.01, 1e-3), expected)
+    repaired, moved, _ = criterion.repair(x, group, 0.01, 1e-3, means=False)
+    assert moved >= expected.sum() and not criterion.validate(x, repaired, 0.01, 1e-3)
